@@ -1,0 +1,19 @@
+"""kpbench: which state should a policy learn from: joint angles, true keypoints, or keypoints
+learned from pixels? Tasks on dm_control's cheetah and walker, as Gymnasium envs.
+
+>>> import kpbench
+>>> env = kpbench.make("walker-true-kp")
+>>> observation, info = env.reset(seed=0)
+"""
+
+# The GL back-end must be chosen before mujoco or dm_control is imported.
+from kpbench import glbackend  # noqa: F401  isort: skip
+
+from kpbench.env import KeypointEnv, make
+from kpbench.registry import TaskSpec, list_tasks, register_with_gymnasium, spec
+from kpbench.vector import make_vec
+from kpbench.version import __version__
+
+register_with_gymnasium()
+
+__all__ = ["KeypointEnv", "TaskSpec", "__version__", "list_tasks", "make", "make_vec", "spec"]

@@ -1,0 +1,148 @@
+"""``kpbench bench``: env steps/s of every observation type and background, beside the raw
+dm_control loops measured in the same run."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import platform
+import time
+from collections.abc import Callable, Iterable
+
+import numpy as np
+from tqdm import tqdm
+
+from kpbench.backgrounds import BACKGROUNDS
+from kpbench.env import make
+from kpbench.fileio import atomic_path
+from kpbench.observations import PROVIDERS
+from kpbench.tasks import DOMAINS
+from kpbench.vector import make_vec
+
+RAW = "dm_control"
+RAW_RENDER = "dm_control + physics.render"
+
+
+@dataclasses.dataclass
+class Row:
+    domain: str
+    config: str
+    mode: str  # "single" or "async x2"
+    steps_per_s: float
+    vs_raw: float = float("nan")
+    vs_raw_render: float = float("nan")
+    vs_single: float = float("nan")  # async rows: speed-up over the same config in one process
+
+
+def _rate(step: Callable[[int], None], seconds: float, steps_per_call: int = 1, chunk: int = 50) -> float:
+    """Env steps per second of ``step``, timed for at least ``seconds`` after a warm-up chunk."""
+    for i in range(chunk):
+        step(i)
+    count, start = 0, time.perf_counter()
+    while (elapsed := time.perf_counter() - start) < seconds:
+        for i in range(chunk):
+            step(count + i)
+        count += chunk
+    return count * steps_per_call / elapsed
+
+
+def _actions(num: int, envs: int | None = None) -> np.ndarray:
+    shape = (num, 6) if envs is None else (num, envs, 6)
+    return np.random.default_rng(0).uniform(-1, 1, shape).astype(np.float32)
+
+
+def raw_dm_control(domain: str, seconds: float, render: bool) -> float:
+    from dm_control import suite
+
+    module = DOMAINS[domain]
+    env = suite.load(domain, module.SUITE_TASK, task_kwargs={"random": 0})
+    env.reset()
+    actions = _actions(1000)
+
+    def step(i: int) -> None:
+        if env.step(actions[i % 1000]).last():
+            env.reset()
+        if render:
+            env.physics.render(128, 128, camera_id=module.CAMERA)
+
+    rate = _rate(step, seconds, chunk=10 if render else 50)
+    env.close()
+    return rate
+
+
+def single_env(task_id: str, seconds: float) -> float:
+    env = make(task_id)
+    env.reset(seed=0)
+    actions = _actions(1000)
+
+    def step(i: int) -> None:
+        _, _, terminated, truncated, _ = env.step(actions[i % 1000])
+        if terminated or truncated:
+            env.reset()
+
+    rate = _rate(step, seconds)
+    env.close()
+    return rate
+
+
+def async_env(task_id: str, seconds: float, num_envs: int = 2) -> float:
+    envs = make_vec(task_id, num_envs, "async")
+    envs.reset(seed=0)
+    actions = _actions(1000, num_envs)
+    rate = _rate(lambda i: envs.step(actions[i % 1000]), seconds, steps_per_call=num_envs)
+    envs.close()
+    return rate
+
+
+def run(
+    domains: Iterable[str] = tuple(DOMAINS),
+    observations: Iterable[str] = tuple(PROVIDERS),
+    backgrounds: Iterable[str] = tuple(BACKGROUNDS),
+    seconds: float = 2.0,
+    vector: bool = True,
+) -> list[Row]:
+    domains, observations, backgrounds = list(domains), list(observations), list(backgrounds)
+    jobs = [(d, None, m) for d in domains for m in (RAW, RAW_RENDER)]
+    modes = ("single", "async x2") if vector else ("single",)
+    jobs += [(d, f"{o}-{b}", m) for d in domains for o in observations for b in backgrounds for m in modes]
+    rows, raw = [], {}
+    for domain, config, mode in tqdm(jobs, desc="kpbench bench", unit="config"):
+        if config is None:
+            raw[(domain, mode)] = raw_dm_control(domain, seconds, render=mode == RAW_RENDER)
+            rows.append(Row(domain, mode, "single", raw[(domain, mode)]))
+            continue
+        task_id = f"{domain}-{config}"
+        rate = single_env(task_id, seconds) if mode == "single" else async_env(task_id, seconds)
+        rows.append(Row(domain, config, mode, rate))
+    single = {(r.domain, r.config): r.steps_per_s for r in rows if r.mode == "single"}
+    for row in rows:
+        row.vs_raw = row.steps_per_s / raw[(row.domain, RAW)]
+        row.vs_raw_render = row.steps_per_s / raw[(row.domain, RAW_RENDER)]
+        if row.mode != "single":
+            row.vs_single = row.steps_per_s / single[(row.domain, row.config)]
+    return rows
+
+
+def table(rows: list[Row]) -> str:
+    lines = [
+        f"{'domain':8} {'config':32} {'mode':9} {'steps/s':>9} {'vs raw':>7} {'vs raw+render':>13} {'vs single':>9}",
+        "-" * 93,
+    ]
+    for r in rows:
+        lines.append(
+            f"{r.domain:8} {r.config:32} {r.mode:9} {r.steps_per_s:9.0f} {r.vs_raw:7.2f} {r.vs_raw_render:13.2f}"
+            + (f" {r.vs_single:9.2f}" if r.mode != "single" else "")
+        )
+    return "\n".join(lines)
+
+
+def write_json(rows: list[Row], path: str, seconds: float) -> None:
+    report = {
+        "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "python": platform.python_version()},
+        "seconds_per_config": seconds,
+        "mujoco_gl": os.environ.get("MUJOCO_GL"),
+        "rows": [dataclasses.asdict(r) for r in rows],
+    }
+    with atomic_path(path) as temporary:
+        temporary.write_text(json.dumps(report, indent=2))

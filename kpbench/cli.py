@@ -1,0 +1,156 @@
+"""The ``kpbench`` command. Each subcommand is a thin call into the library."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+import kpbench
+from kpbench import media
+from kpbench.backgrounds import BACKGROUNDS
+from kpbench.errors import KpbenchError
+from kpbench.observations import PROVIDERS
+from kpbench.tasks import DOMAINS
+
+VIDEO_SUFFIXES = (".mp4",)
+IMAGE_SUFFIXES = (".png",)
+
+
+def _list(args: argparse.Namespace) -> None:
+    rows = []
+    for task_id in kpbench.list_tasks(all_versions=args.all_versions):
+        task = kpbench.spec(task_id)
+        env = kpbench.make(task_id)
+        rows.append((task_id, task.domain, task.observation, task.background, env.observation_space.shape))
+        env.close()
+    if args.json:
+        print(json.dumps([dict(zip(("id", "domain", "observation", "background", "shape"), r)) for r in rows]))
+        return
+    print(f"{'id':38} {'domain':8} {'observation':12} {'background':17} shape")
+    for task_id, domain, observation, background, shape in rows:
+        print(f"{task_id:38} {domain:8} {observation:12} {background:17} {shape}")
+
+
+def _info(args: argparse.Namespace) -> None:
+    task = kpbench.spec(args.id)
+    env = kpbench.make(task.id)
+    described = task.describe()
+    described.update(
+        gym_id=task.gym_id,
+        observation_space=str(env.observation_space),
+        action_space=str(env.action_space),
+        keypoints=list(env.robot.keypoint_names),
+        joint_positions=list(env.robot.joint_names),
+    )
+    env.close()
+    print(json.dumps(described, indent=2, default=str))
+
+
+def _render(args: argparse.Namespace) -> None:
+    out = Path(args.out)
+    if out.suffix.lower() not in VIDEO_SUFFIXES + IMAGE_SUFFIXES:
+        raise KpbenchError(f"--out {out}: the file must end in .png (last frame) or .mp4 (every frame)")
+    if args.steps < 0:
+        raise KpbenchError(f"--steps must be >= 0, got {args.steps}")
+    env = kpbench.make(args.id)
+    env.action_space.seed(args.seed)
+    _, info = env.reset(seed=args.seed)
+    video = out.suffix.lower() in VIDEO_SUFFIXES
+
+    def picture(info: dict) -> np.ndarray:
+        frame = env.render()
+        if args.overlay_keypoints:
+            return media.overlay_keypoints(frame, info["keypoints_2d"], scale=args.scale)
+        return media.upscale(frame, args.scale)
+
+    frames = [picture(info)] if video else []
+    for _ in tqdm(range(args.steps), desc=f"render {env.task_spec.id}", unit="step", disable=args.steps < 50):
+        _, _, terminated, truncated, info = env.step(env.action_space.sample())
+        if video:
+            frames.append(picture(info))
+        if terminated or truncated:
+            _, info = env.reset()
+    if video:
+        media.save_mp4(out, frames, fps=env.metadata["render_fps"])
+    else:
+        media.save_png(out, picture(info))
+    env.close()
+    print(f"wrote {out} ({len(frames) if video else 1} frame{'s' if video else ''}, {env.task_spec.id})")
+
+
+def _bench(args: argparse.Namespace) -> None:
+    from kpbench import bench
+
+    rows = bench.run(args.domains, args.observations, args.backgrounds, seconds=args.seconds, vector=not args.no_vector)
+    print(bench.table(rows))
+    if args.json:
+        bench.write_json(rows, args.json, args.seconds)
+        print(f"wrote {args.json}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="kpbench",
+        description="kpbench: joints vs. true keypoints vs. learned keypoints on dm_control's cheetah and walker.",
+    )
+    parser.add_argument("--version", action="version", version=f"kpbench {kpbench.__version__}")
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = commands.add_parser("list", help="list every task id", description="List every task id with its shape.")
+    p.add_argument("--all-versions", action="store_true", help="include superseded versions")
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p.set_defaults(run=_list)
+
+    p = commands.add_parser("info", help="show a task's spec", description="Print a task's full versioned spec.")
+    p.add_argument("id", help="task id, e.g. walker-true-kp")
+    p.set_defaults(run=_info)
+
+    p = commands.add_parser(
+        "render",
+        help="render a task to PNG or MP4",
+        description="Run random actions and save the last frame (.png) or every frame (.mp4).",
+    )
+    p.add_argument("id", help="task id, e.g. walker-true-kp")
+    p.add_argument("--out", required=True, help="output FILE.png or FILE.mp4")
+    p.add_argument("--steps", type=int, default=100, help="env steps to run (default 100)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the episode and the actions (default 0)")
+    p.add_argument("--overlay-keypoints", action="store_true", help="draw the keypoints, one colour each")
+    p.add_argument("--scale", type=int, default=4, help="upscale factor of the saved frames (default 4)")
+    p.set_defaults(run=_render)
+
+    p = commands.add_parser(
+        "bench",
+        help="measure env steps/s against raw dm_control",
+        description="Steps/s of raw dm_control, dm_control with its default render, and every kpbench "
+        "observation x background, single env and async x2, with ratios.",
+    )
+    p.add_argument("--json", metavar="FILE", help="also write the results as JSON")
+    p.add_argument("--seconds", type=float, default=2.0, help="timing per configuration (default 2)")
+    p.add_argument("--domains", nargs="+", default=list(DOMAINS), choices=list(DOMAINS))
+    p.add_argument("--observations", nargs="+", default=list(PROVIDERS), choices=list(PROVIDERS))
+    p.add_argument("--backgrounds", nargs="+", default=list(BACKGROUNDS), choices=list(BACKGROUNDS))
+    p.add_argument("--no-vector", action="store_true", help="skip the async x2 vector envs")
+    p.set_defaults(run=_bench)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        args.run(args)
+    except BrokenPipeError:  # output piped into `head` and the like
+        sys.stderr.close()
+        return 0
+    except (KpbenchError, ValueError, OSError) as error:
+        print(f"kpbench {args.command}: error: {error}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

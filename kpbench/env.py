@@ -1,0 +1,187 @@
+"""The Gymnasium env: dm_control physics and reward, one observation provider, true keypoints in
+``info``, and a fast offscreen renderer."""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from kpbench import backgrounds, registry
+from kpbench.errors import InvalidActionError
+from kpbench.observations import PROVIDERS, StepView
+from kpbench.rendering import Renderer
+from kpbench.robot import Robot, add_keypoint_sites
+from kpbench.tasks import DOMAINS
+
+ENV_KWARGS = ("render_mode",)
+RESET_OPTIONS = ("texture",)
+
+
+@contextlib.contextmanager
+def _quiet_model_warnings():
+    # dm_control's cheetah.xml uses a compiler attribute that MuJoCo now calls deprecated; the
+    # warning is about dm_control's file, not something a kpbench user can act on.
+    logger = logging.getLogger("absl")
+    level = logger.level
+    logger.setLevel(logging.ERROR)
+    try:
+        yield
+    finally:
+        logger.setLevel(level)
+
+
+class KeypointEnv(gym.Env):
+    """One kpbench task. Create it with ``kpbench.make(task_id)``.
+
+    ``info`` after every reset and step holds ``keypoints_2d`` (K, 2) pixel coordinates of the true
+    keypoints in the rendered frame, ``keypoints_3d`` (K, 3) the same points in the camera frame,
+    ``state`` (dm_control's physics state) and ``texture`` (the background texture id), which
+    together restore the frame with ``restore``.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
+
+    def __init__(self, task_id: str | registry.TaskSpec, render_mode: str | None = "rgb_array") -> None:
+        self.task_spec = task_id if isinstance(task_id, registry.TaskSpec) else registry.spec(task_id)
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode {render_mode!r} is not supported: use 'rgb_array' (or None)")
+        self.render_mode = render_mode
+        task = self.task_spec
+        domain = DOMAINS[task.domain]
+        self._background = backgrounds.BACKGROUNDS[task.background]
+        xml, assets = domain.model_and_assets()
+        xml = add_keypoint_sites(xml, domain.KEYPOINTS)
+        with _quiet_model_warnings():
+            self.physics = domain.physics_from_xml(xml, backgrounds.edit_assets(self._background, assets))
+        self._model, self._data = self.physics.model.ptr, self.physics.data.ptr
+        if not self._background.floor:
+            backgrounds.hide_floor(self._model, domain.FLOOR_GEOM)
+        self._random = np.random.RandomState(0)  # reseeded from np_random at every reset
+        self._task = domain.make_task(self._random)
+        self._substeps = round(domain.CONTROL_TIMESTEP / self._model.opt.timestep)
+        self.metadata = {**self.metadata, "render_fps": round(1 / domain.CONTROL_TIMESTEP)}
+
+        self.robot = Robot(domain, self._model, self._data, task.render.width, task.render.height)
+        self._provider = PROVIDERS[task.observation](self.robot)
+        self.observation_space = self._provider.space
+        self.action_space = spaces.Box(-1.0, 1.0, (self._model.nu,), np.float32)
+        self._action_shape = self.action_space.shape
+        self._renderer = Renderer(self._model, task.render, skybox=self._background.skybox)
+        pool = self._background.pool
+        self._painter = backgrounds.TexturePainter(self._model, pool) if pool else None
+        self._texture = self._background.name
+        self._steps: int | None = None
+        self._episode_steps = task.episode_steps
+        self._frame: np.ndarray | None = None
+
+    # -- Gymnasium API -------------------------------------------------------------------------
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        options = dict(options or {})
+        unknown = sorted(set(options) - set(RESET_OPTIONS))
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {unknown}; accepted: {list(RESET_OPTIONS)}")
+        self._random.seed(int(self.np_random.integers(2**31)))
+        if self._painter is not None:
+            index = options.get("texture")
+            self._paint(int(self.np_random.integers(self._painter.pool_size)) if index is None else index)
+        with self.physics.reset_context():
+            self._task.initialize_episode(self.physics)
+        self._steps = 0
+        return self._observe()
+
+    def step(self, action):
+        if self._steps is None or self._steps >= self._episode_steps:
+            raise RuntimeError(f"{self.task_spec.id}: call reset() before step() (the episode is over or not begun)")
+        action = self._check_action(action)
+        self._task.before_step(action, self.physics)
+        self.physics.step(self._substeps)
+        self._task.after_step(self.physics)
+        reward = float(self._task.get_reward(self.physics))
+        self._steps += 1
+        terminated = self._task.get_termination(self.physics) is not None
+        truncated = not terminated and self._steps >= self._episode_steps
+        if terminated:
+            self._steps = self._episode_steps
+        observation, info = self._observe()
+        return observation, reward, terminated, truncated, info
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            return None
+        if self._frame is None:
+            self._frame = self._renderer.render(self._data)
+        return self._frame
+
+    def close(self) -> None:
+        self._renderer.close()
+
+    # -- kpbench API ---------------------------------------------------------------------------
+
+    def restore(self, state: np.ndarray, texture: str | None = None) -> np.ndarray:
+        """Puts the physics back into ``info["state"]`` (and its background texture) and returns
+        the frame the camera sees there."""
+        if texture is not None and texture != self._texture:
+            self._paint(self._painter_index(texture))
+        self.physics.set_state(np.asarray(state, dtype=np.float64))
+        self.physics.forward()
+        self._frame = None
+        return self.render() if self.render_mode else self._renderer.render(self._data)
+
+    @property
+    def texture(self) -> str:
+        """Id of the background texture in use: a pool entry such as ``train-042``, else the background."""
+        return self._texture
+
+    # -- internals -----------------------------------------------------------------------------
+
+    def _check_action(self, action) -> np.ndarray:
+        action = np.asarray(action)  # float32 or float64 alike: dm_control casts into ctrl
+        if action.dtype.kind not in "fiu":
+            raise InvalidActionError(f"{self.task_spec.id}: action {action!r} is not an array of numbers")
+        if action.shape != self._action_shape:
+            raise InvalidActionError(
+                f"{self.task_spec.id}: action has shape {action.shape}, expected {self._action_shape}"
+            )
+        if not np.isfinite(action).all():
+            raise InvalidActionError(f"{self.task_spec.id}: action contains NaN or infinite values: {action}")
+        return action
+
+    def _paint(self, index: int) -> None:
+        self._texture = self._painter.paint(index)
+        for texture_id in self._painter.texture_ids:
+            self._renderer.upload_texture(texture_id)
+
+    def _painter_index(self, texture: str) -> int:
+        if self._painter is None or not texture.startswith(f"{self._painter.pool.name}-"):
+            raise ValueError(f"texture {texture!r} does not belong to background {self._background.name!r}")
+        return int(texture.rsplit("-", 1)[1])
+
+    def _observe(self) -> tuple[np.ndarray, dict[str, Any]]:
+        state = self.robot.state()
+        keypoints_camera = self.robot.keypoints_camera()
+        self._frame = self._renderer.render(self._data) if self._provider.needs_frame else None
+        observation = self._provider.observe(StepView(state, keypoints_camera, self._frame))
+        info = {
+            "keypoints_2d": self.robot.project(keypoints_camera),
+            "keypoints_3d": keypoints_camera.astype(np.float32),
+            "state": state,
+            "texture": self._texture,
+        }
+        return observation, info
+
+
+def make(task_id: str, **kwargs: Any) -> KeypointEnv:
+    """Creates the env of ``task_id`` (e.g. ``"walker-true-kp"``, ``"cheetah-pixels-textured-v0"``)."""
+    unknown = sorted(set(kwargs) - set(ENV_KWARGS))
+    if unknown:
+        raise TypeError(
+            f"kpbench.make({task_id!r}): unknown keyword argument(s) {unknown}; accepted: {list(ENV_KWARGS)}"
+        )
+    return KeypointEnv(registry.spec(task_id), **kwargs)

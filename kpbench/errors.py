@@ -1,0 +1,19 @@
+"""kpbench's exceptions: each message names the problem and the fix in one line."""
+
+from __future__ import annotations
+
+
+class KpbenchError(Exception):
+    """Base class of every error kpbench raises on purpose."""
+
+
+class UnknownTaskError(KpbenchError, ValueError):
+    """A task id that kpbench does not know."""
+
+
+class RenderBackendError(KpbenchError, RuntimeError):
+    """No headless OpenGL back-end could be started."""
+
+
+class InvalidActionError(KpbenchError, ValueError):
+    """An action of the wrong shape, or with NaN or infinite entries."""

@@ -1,0 +1,122 @@
+"""Task specs, the id grammar, and the registry built from declarations.
+
+Ids read ``{domain}-{obs}[-{background}][-vN]``. No background means ``black``; no version means
+the newest, as in Gymnasium. Anything that can change a score lives in ``TaskSpec``; changing it
+means a new version, declared in ``VERSIONS``, while old versions stay loadable.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import re
+
+from kpbench.backgrounds import BACKGROUNDS, TEXTURED_SKYBOX_FACE
+from kpbench.errors import UnknownTaskError
+from kpbench.observations import PROVIDERS
+from kpbench.rendering import RenderSettings
+from kpbench.tasks import DOMAINS
+
+DEFAULT_BACKGROUND = "black"
+GYM_NAMESPACE = "kpbench"
+
+
+@dataclasses.dataclass(frozen=True)
+class TaskSpec:
+    """One benchmark task at one version."""
+
+    domain: str
+    observation: str
+    background: str
+    version: int
+    episode_steps: int
+    render: RenderSettings
+    textured_skybox_face: int
+    detector: str | None = None  # sha256 of the learned-kp detector's weights
+
+    @property
+    def id(self) -> str:
+        """Canonical id: the background is left out when it is the default, black."""
+        background = "" if self.background == DEFAULT_BACKGROUND else f"-{self.background}"
+        return f"{self.domain}-{self.observation}{background}-v{self.version}"
+
+    @property
+    def gym_id(self) -> str:
+        return f"{GYM_NAMESPACE}/{self.id}"
+
+    def describe(self) -> dict:
+        """The spec as plain data, for ``kpbench info`` and for results files."""
+        return {"id": self.id, **dataclasses.asdict(self)}
+
+
+# Version history. Each entry: the version number and what it fixes for every task.
+VERSIONS = {
+    0: dict(episode_steps=1000, render=RenderSettings(), textured_skybox_face=TEXTURED_SKYBOX_FACE),
+}
+
+_ID = re.compile(r"^(?P<base>.+?)(?:-v(?P<version>\d+))?$")
+
+
+def _declare() -> dict[str, TaskSpec]:
+    specs = {}
+    for version, settings in VERSIONS.items():
+        for domain in DOMAINS:
+            for observation in PROVIDERS:
+                for background in BACKGROUNDS:
+                    spec = TaskSpec(domain, observation, background, version, **settings)
+                    specs[spec.id] = spec
+    return specs
+
+
+REGISTRY: dict[str, TaskSpec] = _declare()
+
+
+def rebuild() -> None:
+    """Re-declares the task matrix after an observation provider was added."""
+    REGISTRY.clear()
+    REGISTRY.update(_declare())
+
+
+def _unversioned(spec: TaskSpec) -> tuple[str, ...]:
+    names = [f"{spec.domain}-{spec.observation}-{spec.background}"]
+    if spec.background == DEFAULT_BACKGROUND:
+        names.append(f"{spec.domain}-{spec.observation}")
+    return tuple(names)
+
+
+def list_tasks(all_versions: bool = False) -> list[str]:
+    """Canonical ids of the newest version of every task (or of every version), in declaration
+    order: domain, observation, background."""
+    if all_versions:
+        return list(REGISTRY)
+    newest: dict[tuple[str, str, str], TaskSpec] = {}
+    for task in REGISTRY.values():
+        key = (task.domain, task.observation, task.background)
+        if key not in newest or task.version > newest[key].version:
+            newest[key] = task
+    return [task.id for task in newest.values()]
+
+
+def spec(task_id: str) -> TaskSpec:
+    """The spec of ``task_id``, in any of its spellings; unknown ids name the closest ones."""
+    task_id = task_id.removeprefix(f"{GYM_NAMESPACE}/")
+    match = _ID.match(task_id)
+    base, version = match["base"], match["version"]
+    candidates = [s for s in REGISTRY.values() if base in _unversioned(s)]
+    if version is not None:
+        candidates = [s for s in candidates if s.version == int(version)]
+    if candidates:
+        return max(candidates, key=lambda s: s.version)
+    known = sorted({name for s in REGISTRY.values() for name in (s.id, *_unversioned(s))})
+    close = difflib.get_close_matches(task_id, known, n=3, cutoff=0.6)
+    hint = f"did you mean {', '.join(repr(c) for c in close)}?" if close else "run `kpbench list` for all ids"
+    raise UnknownTaskError(f"unknown kpbench task id {task_id!r}: {hint}")
+
+
+def register_with_gymnasium() -> None:
+    """Makes every id available as ``gymnasium.make("kpbench/<id>")``."""
+    import gymnasium
+
+    for task in REGISTRY.values():
+        if task.gym_id not in gymnasium.registry:
+            gymnasium.register(id=task.gym_id, entry_point="kpbench.env:KeypointEnv", kwargs={"task_id": task.id})

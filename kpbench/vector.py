@@ -1,0 +1,299 @@
+"""Vector envs. ``"sync"`` is Gymnasium's SyncVectorEnv; ``"async"`` is ``ProcessVectorEnv``, one
+worker process per env that exchanges everything through shared memory.
+
+Why not Gymnasium's AsyncVectorEnv: it pickles every ``info`` through a pipe, merges infos key by
+key in Python, and leaves the calling process idle while every env waits on a process wake-up.
+For 128x128 pixels on this 2-core machine that held two envs to about 1.1x one env. Here the
+caller steps its own share of the envs, and only a short message crosses each pipe per step.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import multiprocessing as mp
+import os
+import time
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import AutoresetMode
+from gymnasium.vector.utils import batch_space
+
+from kpbench import errors, registry
+from kpbench.env import make
+
+VECTORIZATIONS = ("sync", "async")
+START_METHOD = "forkserver"  # workers inherit no GL, thread or torch state from the caller
+_KEYS = ("keypoints_2d", "keypoints_3d", "state")
+# Replies and the next command usually follow within a fraction of a millisecond; waking a process
+# that went to sleep on its pipe costs that much again on a VM. So both sides poll briefly first.
+SPIN_SECONDS = 0.002
+
+
+def _receive(pipe):
+    deadline = time.perf_counter() + SPIN_SECONDS
+    while not pipe.poll(0) and time.perf_counter() < deadline:
+        pass
+    return pipe.recv()
+
+
+def make_vec(task_id: str, num_envs: int, vectorization: str = "sync", **kwargs: Any) -> gym.vector.VectorEnv:
+    """``num_envs`` copies of ``task_id``. ``reset(seed=s)`` seeds copy i with ``s + i``, so copy i
+    starts exactly as ``make(task_id).reset(seed=s + i)`` does. Both kinds autoreset on the step
+    after an episode ends (Gymnasium's ``NEXT_STEP`` mode). ``"async"`` runs each copy in its own
+    process: use it for pixels, where rendering dominates; for joints and true-kp one process is
+    faster than paying inter-process latency on a 50-microsecond step."""
+    task = registry.spec(task_id)
+    if vectorization not in VECTORIZATIONS:
+        raise ValueError(f"vectorization {vectorization!r} is not one of {VECTORIZATIONS}")
+    if not isinstance(num_envs, int) or num_envs < 1:
+        raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+    if vectorization == "sync":
+        envs = gym.vector.SyncVectorEnv([functools.partial(make, task.id, **kwargs) for _ in range(num_envs)])
+        envs.metadata["autoreset_mode"] = AutoresetMode.NEXT_STEP
+        return envs
+    return ProcessVectorEnv(task.id, num_envs, **kwargs)
+
+
+class _Buffers:
+    """Fixed-shape arrays in shared memory, one row per env."""
+
+    def __init__(self, context: mp.context.BaseContext, shapes: dict[str, tuple[tuple[int, ...], np.dtype]]) -> None:
+        self.shapes = shapes
+        self.raw = {
+            key: context.RawArray(ctypes.c_byte, int(np.prod(shape)) * np.dtype(dtype).itemsize or 1)
+            for key, (shape, dtype) in shapes.items()
+        }
+        self.attach()
+
+    def attach(self) -> None:
+        self.arrays = {
+            key: np.frombuffer(self.raw[key], dtype=dtype, count=int(np.prod(shape))).reshape(shape)
+            for key, (shape, dtype) in self.shapes.items()
+        }
+
+    def __getstate__(self) -> dict:
+        return {"shapes": self.shapes, "raw": self.raw}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self.attach()
+
+
+class _Group:
+    """Some of the envs, stepped one after another by one process, writing into the buffers."""
+
+    def __init__(self, task_id: str, kwargs: dict, indices: list[int], buffers: _Buffers) -> None:
+        self.indices = indices
+        self.arrays = buffers.arrays
+        self.envs = [make(task_id, **kwargs) for _ in indices]
+        self.autoreset = [False] * len(indices)
+
+    def _publish(self, index: int, observation, info: dict, reward: float, terminated: bool, truncated: bool) -> str:
+        arrays = self.arrays
+        arrays["observations"][index] = observation
+        arrays["rewards"][index] = reward
+        arrays["terminated"][index] = terminated
+        arrays["truncated"][index] = truncated
+        for key in _KEYS:
+            arrays[key][index] = info[key]
+        return info["texture"]
+
+    def step(self) -> list[str]:
+        textures = []
+        for slot, (index, env) in enumerate(zip(self.indices, self.envs)):
+            if self.autoreset[slot]:  # NEXT_STEP: the step after an episode's end resets it
+                observation, info = env.reset()
+                textures.append(self._publish(index, observation, info, 0.0, False, False))
+                self.autoreset[slot] = False
+            else:
+                observation, reward, terminated, truncated, info = env.step(self.arrays["actions"][index])
+                textures.append(self._publish(index, observation, info, reward, terminated, truncated))
+                self.autoreset[slot] = terminated or truncated
+        return textures
+
+    def reset(self, arguments: list[tuple[int | None, dict | None]]) -> list[str]:
+        textures = []
+        for slot, (index, env) in enumerate(zip(self.indices, self.envs)):
+            seed, options = arguments[index]
+            observation, info = env.reset(seed=seed, options=options)
+            textures.append(self._publish(index, observation, info, 0.0, False, False))
+            self.autoreset[slot] = False
+        return textures
+
+    def call(self, name: str, args: tuple, kwargs: dict) -> list:
+        results = []
+        for env in self.envs:
+            attribute = getattr(env, name)
+            results.append(attribute(*args, **kwargs) if callable(attribute) else attribute)
+        return results
+
+    def close(self) -> None:
+        for env in self.envs:
+            env.close()
+
+
+def _worker(task_id: str, kwargs: dict, indices: list[int], buffers: _Buffers, pipe) -> None:
+    group = None
+    while True:
+        command, argument = _receive(pipe)
+        try:
+            if command == "make":
+                group = _Group(task_id, kwargs, indices, buffers)
+                reply = None
+            elif command == "close":
+                if group is not None:
+                    group.close()
+                pipe.send(("ok", None))
+                return
+            else:
+                reply = getattr(group, command)(*argument)
+            pipe.send(("ok", reply))
+        except Exception as error:  # sent back whole so that the caller sees the worker's message
+            pipe.send(("error", (type(error).__name__, str(error))))
+
+
+class ProcessVectorEnv(gym.vector.VectorEnv):
+    """``num_envs`` kpbench envs split into one group per core: the calling process steps the first
+    group itself while worker processes step the others, all writing into shared memory.
+
+    Stepping a group in the caller keeps every core busy and takes one process wake-up off each
+    step's critical path, which on this 2-core VM is worth about 25% for pixels.
+    """
+
+    def __init__(self, task_id: str, num_envs: int, processes: int | None = None, **kwargs: Any) -> None:
+        probe = make(task_id, **kwargs)  # spaces and buffer sizes
+        self.task_spec = probe.task_spec
+        self.num_envs = num_envs
+        self.single_observation_space = probe.observation_space
+        self.single_action_space = probe.action_space
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self.metadata = {**probe.metadata, "autoreset_mode": AutoresetMode.NEXT_STEP}
+        self.render_mode = probe.render_mode
+        _, info = probe.reset(seed=0)
+        probe.close()
+
+        n, obs = num_envs, self.single_observation_space
+        shapes = {
+            "actions": ((n, *self.single_action_space.shape), np.float32),
+            "observations": ((n, *obs.shape), obs.dtype),
+            "rewards": ((n,), np.float64),
+            "terminated": ((n,), np.bool_),
+            "truncated": ((n,), np.bool_),
+            **{key: ((n, *info[key].shape), info[key].dtype) for key in _KEYS},
+        }
+        processes = min(n, processes or os.cpu_count() or 1)
+        groups = [list(map(int, g)) for g in np.array_split(np.arange(n), processes)]
+        context = mp.get_context(START_METHOD)
+        self._buffers = _Buffers(context, shapes)
+        self._textures = np.full(n, info["texture"], dtype=object)
+        self._order = [i for g in groups[1:] for i in g]  # envs in the order workers report them
+        self._pipes, self._processes = [], []
+        self.closed = False
+        for indices in groups[1:]:
+            parent, child = context.Pipe()
+            process = context.Process(
+                target=_worker,
+                args=(self.task_spec.id, kwargs, indices, self._buffers, child),
+                daemon=True,
+                name=f"kpbench-{self.task_spec.id}-{indices[0]}",
+            )
+            process.start()
+            child.close()
+            self._pipes.append(parent)
+            self._processes.append(process)
+        for pipe in self._pipes:
+            pipe.send(("make", None))
+        self._local = _Group(self.task_spec.id, kwargs, groups[0], self._buffers)
+        self._gather()
+
+    # -- VectorEnv API -------------------------------------------------------------------------
+
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
+        seeds = [seed + i for i in range(self.num_envs)] if isinstance(seed, int) else seed
+        seeds = [None] * self.num_envs if seeds is None else list(seeds)
+        if len(seeds) != self.num_envs:
+            raise ValueError(f"reset got {len(seeds)} seeds for {self.num_envs} envs")
+        self._textures[:] = self._run("reset", [(s, options) for s in seeds])
+        observations, *_, infos = self._outputs()
+        return observations, infos
+
+    def step(self, actions):
+        actions = np.asarray(actions)
+        if actions.shape != self.action_space.shape or actions.dtype.kind not in "fiu":
+            raise errors.InvalidActionError(
+                f"{self.task_spec.id}: actions have shape {actions.shape}, expected {self.action_space.shape}"
+            )
+        if not np.isfinite(actions).all():
+            raise errors.InvalidActionError(f"{self.task_spec.id}: actions contain NaN or infinite values")
+        self._buffers.arrays["actions"][:] = actions
+        self._textures[:] = self._run("step")
+        return self._outputs()
+
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        return self.call("render")
+
+    def call(self, name: str, *args: Any, **kwargs: Any) -> tuple[Any, ...]:
+        """Calls (or reads) ``name`` on every sub-env, as Gymnasium's vector envs do."""
+        return tuple(self._run("call", name, args, kwargs))
+
+    def close_extras(self, **kwargs: Any) -> None:
+        self._local.close()
+        for pipe, process in zip(self._pipes, self._processes):
+            if process.is_alive():
+                try:
+                    pipe.send(("close", None))
+                    pipe.recv()
+                except (BrokenPipeError, EOFError, OSError):
+                    pass
+            process.join(timeout=5)
+            if process.is_alive():
+                process.terminate()
+            pipe.close()
+
+    # -- internals -----------------------------------------------------------------------------
+
+    def _run(self, command: str, *arguments: Any) -> list:
+        """Runs ``command`` on every group, the local one while the workers work; returns the
+        per-env replies in env order."""
+        for pipe in self._pipes:
+            pipe.send((command, arguments))
+        try:
+            local = getattr(self._local, command)(*arguments)
+        finally:
+            remote = self._gather()
+        replies = [None] * self.num_envs
+        for index, reply in zip(self._local.indices + self._order, local + remote):
+            replies[index] = reply
+        return replies
+
+    def _gather(self) -> list:
+        replies, failure = [], None
+        for pipe, process in zip(self._pipes, self._processes):
+            try:
+                status, reply = _receive(pipe)
+            except EOFError:
+                status, reply = "error", ("RuntimeError", f"worker {process.name} died (exit code {process.exitcode})")
+            if status == "error":
+                failure = failure or reply
+            else:
+                replies.extend(reply or [])
+        if failure is not None:
+            kind, message = failure
+            error_class = getattr(errors, kind, None)
+            if not (isinstance(error_class, type) and issubclass(error_class, Exception)):
+                error_class, message = RuntimeError, f"{kind}: {message}"
+            raise error_class(f"{self.task_spec.id} worker: {message}")
+        return replies
+
+    def _outputs(self):
+        a = self._buffers.arrays
+        infos: dict[str, Any] = {}
+        mask = np.ones(self.num_envs, dtype=bool)
+        for key in _KEYS:
+            infos[key], infos[f"_{key}"] = a[key].copy(), mask
+        infos["texture"], infos["_texture"] = self._textures.copy(), mask
+        return a["observations"].copy(), a["rewards"].copy(), a["terminated"].copy(), a["truncated"].copy(), infos

@@ -1,0 +1,43 @@
+"""kpbench: joints vs. true keypoints vs. learned keypoints, on dm_control's cheetah and walker."""
+
+import re
+from pathlib import Path
+
+from setuptools import setup
+
+HERE = Path(__file__).parent
+VERSION = re.search(r'__version__ = "([^"]+)"', (HERE / "kpbench" / "version.py").read_text()).group(1)
+
+setup(
+    name="kpbench",
+    version=VERSION,
+    description="A versioned benchmark of state representations (joints, keypoints, learned keypoints, pixels) "
+    "for RL on dm_control's cheetah and walker.",
+    long_description=(HERE / "README.md").read_text(encoding="utf-8"),
+    long_description_content_type="text/markdown",
+    python_requires=">=3.10",
+    # The repository keeps task definitions at top level (tasks/, like dm_control/suite); they are
+    # installed as kpbench.tasks so that a generic top-level name never lands in site-packages.
+    packages=["kpbench", "kpbench.tasks"],
+    package_dir={"kpbench": "kpbench", "kpbench.tasks": "tasks"},
+    install_requires=[
+        "dm-control>=1.0.20",
+        "mujoco>=3.1",
+        "gymnasium>=1.0",
+        "numpy>=1.24",
+        "h5py>=3.8",
+        "opencv-python-headless>=4.8",
+        # Install the CPU build first (pip install torch==2.13.0); a bare "torch" pulls a CUDA build.
+        "torch>=2.6",
+        "rsl-rl-lib>=5.0",
+        "tqdm>=4.60",
+    ],
+    extras_require={
+        "test": ["pytest>=8", "pytest-timeout>=2.2", "ruff>=0.5"],
+    },
+    entry_points={"console_scripts": ["kpbench=kpbench.cli:main"]},
+    classifiers=[
+        "Programming Language :: Python :: 3",
+        "Topic :: Scientific/Engineering :: Artificial Intelligence",
+    ],
+)
