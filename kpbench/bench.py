@@ -7,12 +7,15 @@ import dataclasses
 import json
 import os
 import platform
+import subprocess
+import sys
 import time
 from collections.abc import Callable, Iterable
 
 import numpy as np
 from tqdm import tqdm
 
+from kpbench import glbackend
 from kpbench.backgrounds import BACKGROUNDS
 from kpbench.env import make
 from kpbench.fileio import atomic_path
@@ -20,6 +23,7 @@ from kpbench.observations import PROVIDERS
 from kpbench.tasks import DOMAINS
 from kpbench.vector import make_vec
 
+REPEATS = 5  # each rate is the best of this many timings: the VM's neighbours come and go
 RAW = "dm_control"
 RAW_RENDER = "dm_control + physics.render"
 
@@ -35,16 +39,22 @@ class Row:
     vs_single: float = float("nan")  # async rows: speed-up over the same config in one process
 
 
-def _rate(step: Callable[[int], None], seconds: float, steps_per_call: int = 1, chunk: int = 50) -> float:
-    """Env steps per second of ``step``, timed for at least ``seconds`` after a warm-up chunk."""
+def _rate(step: Callable[[int], None], seconds: float, steps_per_call: int = 1, repeats: int = REPEATS) -> float:
+    """Env steps per second of ``step``: the best of ``repeats`` timings of ``seconds / repeats``
+    each, after a warm-up. The best run is the one least disturbed by the rest of the machine."""
+    chunk = 10
     for i in range(chunk):
         step(i)
-    count, start = 0, time.perf_counter()
-    while (elapsed := time.perf_counter() - start) < seconds:
-        for i in range(chunk):
-            step(count + i)
-        count += chunk
-    return count * steps_per_call / elapsed
+    best, done = 0.0, chunk
+    for _ in range(repeats):
+        count, start = 0, time.perf_counter()
+        while (elapsed := time.perf_counter() - start) < seconds / repeats:
+            for i in range(chunk):
+                step(done + i)
+            count += chunk
+            done += chunk
+        best = max(best, count * steps_per_call / elapsed)
+    return best
 
 
 def _actions(num: int, envs: int | None = None) -> np.ndarray:
@@ -52,23 +62,60 @@ def _actions(num: int, envs: int | None = None) -> np.ndarray:
     return np.random.default_rng(0).uniform(-1, 1, shape).astype(np.float32)
 
 
+# The raw loops run in a fresh interpreter that never imports kpbench, with the caller's own
+# environment (minus what kpbench set for itself): dm_control exactly as a user gets it.
+_RAW_LOOP = """
+import sys, time
+import numpy as np
+from dm_control import suite
+domain, task, camera = sys.argv[1:4]
+seconds, render, repeats = float(sys.argv[4]), sys.argv[5] == "1", int(sys.argv[6])
+env = suite.load(domain, task, task_kwargs={"random": 0})
+env.reset()
+actions = np.random.default_rng(0).uniform(-1, 1, (1000, 6)).astype(np.float32)
+def step(i):
+    if env.step(actions[i % 1000]).last():
+        env.reset()
+    if render:
+        env.physics.render(128, 128, camera_id=camera)
+for i in range(10):
+    step(i)
+best, done = 0.0, 10
+for _ in range(repeats):
+    count, start = 0, time.perf_counter()
+    while (elapsed := time.perf_counter() - start) < seconds / repeats:
+        for i in range(10):
+            step(done + i)
+        count += 10
+        done += 10
+    best = max(best, count / elapsed)
+print(best)
+"""
+
+
 def raw_dm_control(domain: str, seconds: float, render: bool) -> float:
-    from dm_control import suite
-
     module = DOMAINS[domain]
-    env = suite.load(domain, module.SUITE_TASK, task_kwargs={"random": 0})
-    env.reset()
-    actions = _actions(1000)
-
-    def step(i: int) -> None:
-        if env.step(actions[i % 1000]).last():
-            env.reset()
-        if render:
-            env.physics.render(128, 128, camera_id=module.CAMERA)
-
-    rate = _rate(step, seconds, chunk=10 if render else 50)
-    env.close()
-    return rate
+    environment = {k: v for k, v in os.environ.items() if k not in glbackend.SET_BY_KPBENCH}
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            _RAW_LOOP,
+            domain,
+            module.SUITE_TASK,
+            module.CAMERA,
+            str(seconds),
+            "1" if render else "0",
+            str(REPEATS),
+        ],
+        capture_output=True,
+        text=True,
+        env=environment,
+        check=False,
+    )
+    if result.returncode != 0:
+        raise RuntimeError(f"raw dm_control loop failed: {result.stderr.strip().splitlines()[-1:]}")
+    return float(result.stdout.strip().splitlines()[-1])
 
 
 def single_env(task_id: str, seconds: float) -> float:

@@ -9,6 +9,7 @@ caller steps its own share of the envs, and only a short message crosses each pi
 
 from __future__ import annotations
 
+import builtins
 import ctypes
 import functools
 import multiprocessing as mp
@@ -263,14 +264,16 @@ class ProcessVectorEnv(gym.vector.VectorEnv):
             pipe.send((command, arguments))
         try:
             local = getattr(self._local, command)(*arguments)
-        finally:
-            remote = self._gather()
+        except Exception:
+            self._gather(raise_errors=False)  # keep every pipe in step before raising
+            raise
+        remote = self._gather()
         replies = [None] * self.num_envs
         for index, reply in zip(self._local.indices + self._order, local + remote):
             replies[index] = reply
         return replies
 
-    def _gather(self) -> list:
+    def _gather(self, raise_errors: bool = True) -> list:
         replies, failure = [], None
         for pipe, process in zip(self._pipes, self._processes):
             try:
@@ -281,9 +284,9 @@ class ProcessVectorEnv(gym.vector.VectorEnv):
                 failure = failure or reply
             else:
                 replies.extend(reply or [])
-        if failure is not None:
+        if failure is not None and raise_errors:
             kind, message = failure
-            error_class = getattr(errors, kind, None)
+            error_class = getattr(errors, kind, None) or getattr(builtins, kind, None)
             if not (isinstance(error_class, type) and issubclass(error_class, Exception)):
                 error_class, message = RuntimeError, f"{kind}: {message}"
             raise error_class(f"{self.task_spec.id} worker: {message}")

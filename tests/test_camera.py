@@ -1,0 +1,28 @@
+import numpy as np
+from dm_control.mujoco import engine
+
+from kpbench import camera
+
+
+def test_matrix_and_projection_match_dm_control(make_env):
+    env = make_env("walker-true-kp")
+    env.reset(seed=3)
+    for action in np.random.default_rng(0).uniform(-1, 1, (40, 6)):
+        env.step(action)
+    physics = env.physics
+    camera_id = env.robot.camera_id
+    expected = engine.Camera(physics, 128, 128, camera_id).matrix
+    np.testing.assert_allclose(env.robot.camera_matrix(), expected, rtol=1e-9, atol=1e-9)
+
+    world = env.robot.keypoints_world()
+    homogeneous = np.c_[world, np.ones(len(world))] @ expected.T
+    pixels = homogeneous[:, :2] / homogeneous[:, 2:]
+    np.testing.assert_allclose(env.robot.project(env.robot.keypoints_camera()), pixels, atol=1e-3)
+
+
+def test_camera_frame_looks_down_negative_z():
+    points = np.array([[0.0, 0.0, -2.0], [1.0, 0.0, -2.0], [0.0, 1.0, -2.0]])
+    pixels = camera.project(points, camera.intrinsic(45.0, 128, 128).T)
+    np.testing.assert_allclose(pixels[0], [63.5, 63.5])
+    assert pixels[1, 0] > 63.5  # right in the camera frame is right in the image
+    assert pixels[2, 1] < 63.5  # up in the camera frame is up in the image (smaller row)

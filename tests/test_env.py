@@ -1,0 +1,117 @@
+import warnings
+
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import kpbench
+from kpbench.errors import InvalidActionError
+
+from conftest import ALL_IDS, random_actions
+
+DIMS = {
+    ("cheetah", "joints"): (17,),
+    ("walker", "joints"): (17,),
+    ("cheetah", "true-kp"): (36,),
+    ("walker", "true-kp"): (33,),
+    ("cheetah", "pixels"): (128, 128, 3),
+    ("walker", "pixels"): (128, 128, 3),
+}
+
+
+@pytest.mark.parametrize("task_id", ALL_IDS)
+def test_gymnasium_check_env(task_id, make_env):
+    env = make_env(task_id)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        # Unbounded Box observations are what MuJoCo envs have; Gymnasium warns about them.
+        warnings.filterwarnings("ignore", message=".*Box observation space (maximum|minimum) value is")
+        warnings.filterwarnings("ignore", message=".*Not able to test alternative render modes")
+        check_env(env, skip_render_check=False)
+
+
+@pytest.mark.parametrize("task_id", ALL_IDS)
+def test_spaces_and_dimensions(task_id, make_env):
+    env = make_env(task_id)
+    task = kpbench.spec(task_id)
+    assert env.observation_space.shape == DIMS[(task.domain, task.observation)]
+    assert env.action_space.shape == (6,) and env.action_space.dtype == np.float32
+    assert (env.action_space.low == -1).all() and (env.action_space.high == 1).all()
+    observation, info = env.reset(seed=0)
+    assert env.observation_space.contains(observation)
+    k = {"cheetah": 9, "walker": 8}[task.domain]
+    assert info["keypoints_2d"].shape == (k, 2) and info["keypoints_3d"].shape == (k, 3)
+
+
+@pytest.mark.parametrize("task_id", ALL_IDS)
+def test_full_episode_is_deterministic(task_id, make_env):
+    """Two instances, one seed, one action sequence: identical observations, rewards and frames
+    over a whole 1000-step episode, which ends truncated, never terminated."""
+    first, second = make_env(task_id), make_env(task_id)
+    pixels = kpbench.spec(task_id).observation == "pixels"
+    obs_a, info_a = first.reset(seed=11)
+    obs_b, info_b = second.reset(seed=11)
+    np.testing.assert_array_equal(obs_a, obs_b)
+    assert info_a["texture"] == info_b["texture"]
+    total = 0.0
+    for step, action in enumerate(random_actions(1000, seed=1)):
+        obs_a, reward_a, terminated_a, truncated_a, info_a = first.step(action)
+        obs_b, reward_b, terminated_b, truncated_b, info_b = second.step(action)
+        np.testing.assert_array_equal(obs_a, obs_b)
+        assert reward_a == reward_b and 0.0 <= reward_a <= 1.0
+        assert not terminated_a and not terminated_b
+        assert truncated_a == truncated_b == (step == 999)
+        np.testing.assert_array_equal(info_a["state"], info_b["state"])
+        if not pixels and step % 50 == 0:
+            np.testing.assert_array_equal(first.render(), second.render())
+        total += reward_a
+    assert 0.0 <= total <= 1000.0
+    with pytest.raises(RuntimeError, match="reset"):
+        first.step(np.zeros(6))
+
+
+@pytest.mark.parametrize(
+    "action, message",
+    [
+        (np.zeros(5), r"shape \(5,\), expected \(6,\)"),
+        (np.full(6, np.nan), "NaN"),
+        (np.array([0, 0, np.inf, 0, 0, 0]), "NaN or infinite"),
+        ("forward", "not an array of numbers"),
+        (np.zeros((2, 6)), "shape"),
+        (None, "not an array of numbers"),
+    ],
+)
+def test_bad_actions_get_a_clear_error(action, message, make_env):
+    env = make_env("cheetah-joints")
+    env.reset(seed=0)
+    before = env.physics.get_state()
+    with pytest.raises(InvalidActionError, match=message):
+        env.step(action)
+    np.testing.assert_array_equal(env.physics.get_state(), before)  # nothing was stepped
+
+
+def test_step_before_reset_and_bad_options(make_env):
+    env = make_env("walker-joints")
+    with pytest.raises(RuntimeError, match="call reset"):
+        env.step(np.zeros(6))
+    with pytest.raises(ValueError, match="unknown reset option"):
+        env.reset(options={"difficulty": 3})
+    with pytest.raises(ValueError, match="render_mode"):
+        kpbench.make("walker-joints", render_mode="human")
+
+
+def test_restore_reproduces_the_frame(make_env):
+    env = make_env("cheetah-pixels-textured")
+    env.reset(seed=2)
+    for action in random_actions(30):
+        frame, _, _, _, info = env.step(action)
+    state, texture = info["state"], info["texture"]
+    env.reset(seed=99)  # another pose and, almost surely, another texture
+    np.testing.assert_array_equal(env.restore(state, texture), frame)
+
+
+def test_render_returns_the_current_frame(make_env):
+    env = make_env("walker-pixels")
+    observation, _ = env.reset(seed=0)
+    np.testing.assert_array_equal(env.render(), observation)
+    assert kpbench.make("walker-joints", render_mode=None).render() is None

@@ -1,0 +1,106 @@
+import numpy as np
+import pytest
+from gymnasium import spaces
+
+import kpbench
+from kpbench import observations, registry
+from kpbench.observations import ObservationProvider, StepView
+
+from conftest import random_actions
+
+
+@pytest.mark.parametrize("domain", ["cheetah", "walker"])
+def test_joints_are_selected_by_name(domain, make_env):
+    env = make_env(f"{domain}-joints")
+    observation, _ = env.reset(seed=4)
+    for action in random_actions(20):
+        observation, *_ = env.step(action)
+    named = env.physics.named.data.qpos
+    expected = [float(named[name][0]) for name in env.robot.joint_names] + list(env.physics.data.qvel)
+    np.testing.assert_allclose(observation, np.array(expected, dtype=np.float32))
+    assert "rootx" not in env.robot.joint_names and len(env.robot.joint_names) == 8
+
+
+def test_walker_joints_skip_rootx_though_it_is_second():
+    # dm_control's walker orders rootz, rootx, rooty: qpos[1:] would keep rootx and drop rootz.
+    env = kpbench.make("walker-joints")
+    env.reset(seed=0)
+    for action in random_actions(100):
+        observation, *_ = env.step(action)
+    qpos = env.physics.data.qpos
+    assert observation[0] == np.float32(qpos[0])  # rootz
+    assert observation[1] == np.float32(qpos[2])  # rooty
+    assert not np.isclose(observation[:8], np.float32(qpos[1])).any()  # rootx, which has moved
+
+
+@pytest.mark.parametrize("domain", ["cheetah", "walker"])
+def test_true_keypoints_are_camera_frame_points_and_velocities(domain, make_env):
+    env = make_env(f"{domain}-true-kp")
+    env.reset(seed=1)
+    for action in random_actions(300):
+        observation, _, _, _, info = env.step(action)
+    k = env.robot.num_keypoints
+    np.testing.assert_allclose(observation[: 3 * k], info["keypoints_3d"].ravel())
+    np.testing.assert_allclose(observation[3 * k :], env.physics.data.qvel.astype(np.float32))
+    # Camera frame: in front of the camera and bounded however far the robot has run.
+    assert (info["keypoints_3d"][:, 2] < 0).all() and np.abs(observation[: 3 * k]).max() < 5
+
+
+def _poses(env, count: int, rng: np.random.Generator):
+    """States from random-action rollouts and from random joint configurations within limits."""
+    states = []
+    env.reset(seed=int(rng.integers(1000)))
+    for step, action in enumerate(random_actions(count * 5 // 2, seed=int(rng.integers(1000)))):
+        *_, truncated, info = env.step(action)
+        if step % 5 == 0:
+            states.append(info["state"])
+    model = env.physics.model
+    limited = np.flatnonzero(model.jnt_limited == 1)
+    pitch = model.jnt_qposadr[model.name2id("rooty", "joint")]
+    for _ in range(count - len(states)):
+        state = states[int(rng.integers(len(states)))].copy()
+        low, high = model.jnt_range[limited].T
+        state[model.jnt_qposadr[limited]] = rng.uniform(low, high)
+        state[pitch] = rng.uniform(-0.6, 0.6)
+        states.append(state)
+    return states
+
+
+@pytest.mark.parametrize("domain", ["cheetah", "walker"])
+def test_true_2d_keypoints_land_on_the_robot(domain, make_env):
+    env = make_env(f"{domain}-true-kp")
+    rng = np.random.default_rng(0)
+    on_robot = []
+    for state in _poses(env, 200, rng):
+        frame = env.restore(state)
+        pixels = env.robot.project(env.robot.keypoints_camera())
+        for x, y in np.rint(pixels).astype(int):
+            inside = 0 <= x < 128 and 0 <= y < 128
+            on_robot.append(inside and frame[y, x].max() > 0)
+    assert np.mean(on_robot) >= 0.9, f"only {np.mean(on_robot):.1%} of keypoints fall on the robot"
+
+
+class _Heights(ObservationProvider):
+    name = "test-heights"
+
+    def make_space(self) -> spaces.Box:
+        return spaces.Box(-np.inf, np.inf, (self.robot.num_keypoints,), np.float32)
+
+    def observe(self, view: StepView) -> np.ndarray:
+        return view.keypoints_camera[:, 1].astype(np.float32)
+
+
+def test_a_new_provider_is_one_registration():
+    observations.register_provider(_Heights)
+    registry.rebuild()
+    try:
+        env = kpbench.make("walker-test-heights-textured")
+        observation, info = env.reset(seed=0)
+        np.testing.assert_allclose(observation, info["keypoints_3d"][:, 1])
+        env.close()
+        with pytest.raises(ValueError, match="registered already"):
+            observations.register_provider(_Heights)
+    finally:
+        del observations.PROVIDERS[_Heights.name]
+        registry.rebuild()
+    assert not any("test-heights" in task_id for task_id in kpbench.list_tasks())

@@ -1,0 +1,95 @@
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode
+
+import kpbench
+from kpbench.errors import InvalidActionError
+
+from conftest import random_actions
+
+
+@pytest.fixture
+def vector():
+    made = []
+
+    def factory(task_id, num_envs, vectorization):
+        envs = kpbench.make_vec(task_id, num_envs, vectorization)
+        made.append(envs)
+        return envs
+
+    yield factory
+    for envs in made:
+        envs.close()
+
+
+@pytest.mark.parametrize("vectorization", ["sync", "async"])
+@pytest.mark.parametrize("task_id", ["walker-joints", "cheetah-pixels-textured"])
+def test_first_observations_match_single_envs(task_id, vectorization, vector, make_env):
+    envs = vector(task_id, 3, vectorization)
+    observations, infos = envs.reset(seed=20)
+    assert envs.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
+    for i in range(3):
+        single_obs, single_info = make_env(task_id).reset(seed=20 + i)
+        np.testing.assert_array_equal(observations[i], single_obs)
+        np.testing.assert_array_equal(infos["keypoints_2d"][i], single_info["keypoints_2d"])
+        assert infos["texture"][i] == single_info["texture"]
+
+
+def test_async_steps_like_sync(vector):
+    sync, processes = vector("cheetah-pixels", 2, "sync"), vector("cheetah-pixels", 2, "async")
+    for envs in (sync, processes):
+        envs.reset(seed=3)
+    actions = np.random.default_rng(0).uniform(-1, 1, (20, 2, 6)).astype(np.float32)
+    for action in actions:
+        a, b = sync.step(action), processes.step(action)
+        for x, y in zip(a[:4], b[:4]):
+            np.testing.assert_array_equal(x, y)
+        for key in ("keypoints_2d", "keypoints_3d", "state", "texture"):
+            np.testing.assert_array_equal(a[4][key], b[4][key])
+    frames = processes.render()
+    assert len(frames) == 2 and frames[0].shape == (128, 128, 3)
+
+
+@pytest.mark.parametrize("vectorization", ["sync", "async"])
+def test_autoreset_on_the_step_after_truncation(vectorization, vector, make_env):
+    envs = vector("cheetah-joints", 2, vectorization)
+    envs.reset(seed=0)
+    actions = random_actions(1000)
+    for step, action in enumerate(actions):
+        _, rewards, terminated, truncated, _ = envs.step(np.stack([action, action]))
+        assert truncated.all() == (step == 999) and not terminated.any()
+    observations, rewards, terminated, truncated, _ = envs.step(np.zeros((2, 6)))
+    assert (rewards == 0).all() and not truncated.any()
+    single = make_env("cheetah-joints")
+    single.reset(seed=0)  # the autoreset continues each env's own seeded stream
+    for action in actions:
+        single.step(action)
+    np.testing.assert_array_equal(observations[0], single.reset()[0])
+
+
+def test_async_refuses_bad_actions_and_reports_worker_errors(vector):
+    envs = vector("walker-joints", 2, "async")
+    envs.reset(seed=0)
+    with pytest.raises(InvalidActionError, match="NaN"):
+        envs.step(np.full((2, 6), np.nan))
+    with pytest.raises(InvalidActionError, match="shape"):
+        envs.step(np.zeros((3, 6)))
+    with pytest.raises(ValueError, match="unknown reset option"):
+        envs.reset(options={"nope": 1})
+    observations, _ = envs.reset(seed=0)  # still usable after errors
+    assert observations.shape == (2, 17)
+
+
+def test_make_vec_validates_its_arguments():
+    with pytest.raises(ValueError, match="vectorization"):
+        kpbench.make_vec("walker-joints", 2, "threads")
+    with pytest.raises(ValueError, match="num_envs"):
+        kpbench.make_vec("walker-joints", 0)
+
+
+def test_async_close_ends_the_workers():
+    envs = kpbench.make_vec("walker-pixels", 2, "async")
+    envs.reset(seed=0)
+    processes = list(envs._processes)
+    envs.close()
+    assert all(not process.is_alive() for process in processes)
