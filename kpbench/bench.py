@@ -39,22 +39,40 @@ class Row:
     vs_single: float = float("nan")  # async rows: speed-up over the same config in one process
 
 
-def _rate(step: Callable[[int], None], seconds: float, steps_per_call: int = 1, repeats: int = REPEATS) -> float:
-    """Env steps per second of ``step``: the best of ``repeats`` timings of ``seconds / repeats``
-    each, after a warm-up. The best run is the one least disturbed by the rest of the machine."""
+def _rates(loops: list[tuple[Callable[[int], None], int]], seconds: float, repeats: int = REPEATS) -> list[float]:
+    """Env steps per second of each ``(step, steps_per_call)`` loop: the best of ``repeats``
+    timings of ``seconds / repeats`` each, the loops taking turns so that all of them see the
+    same moments of a noisy machine."""
     chunk = 10
-    for i in range(chunk):
-        step(i)
-    best, done = 0.0, chunk
+    done = [chunk] * len(loops)
+    for step, _ in loops:
+        for i in range(chunk):
+            step(i)
+    best = [0.0] * len(loops)
     for _ in range(repeats):
-        count, start = 0, time.perf_counter()
-        while (elapsed := time.perf_counter() - start) < seconds / repeats:
-            for i in range(chunk):
-                step(done + i)
-            count += chunk
-            done += chunk
-        best = max(best, count * steps_per_call / elapsed)
+        for n, (step, steps_per_call) in enumerate(loops):
+            count, start = 0, time.perf_counter()
+            while (elapsed := time.perf_counter() - start) < seconds / repeats:
+                for i in range(chunk):
+                    step(done[n] + i)
+                count += chunk
+                done[n] += chunk
+            best[n] = max(best[n], count * steps_per_call / elapsed)
     return best
+
+
+def steal_fraction(before: list[int], after: list[int]) -> float:
+    """Share of CPU time the hypervisor gave to other guests between two /proc/stat readings."""
+    total = sum(after) - sum(before)
+    return (after[7] - before[7]) / total if total > 0 else 0.0
+
+
+def cpu_times() -> list[int]:
+    try:
+        with open("/proc/stat") as stat:
+            return [int(x) for x in stat.readline().split()[1:]]
+    except (OSError, ValueError, IndexError):
+        return [0] * 10
 
 
 def _actions(num: int, envs: int | None = None) -> np.ndarray:
@@ -118,7 +136,7 @@ def raw_dm_control(domain: str, seconds: float, render: bool) -> float:
     return float(result.stdout.strip().splitlines()[-1])
 
 
-def single_env(task_id: str, seconds: float) -> float:
+def _single_loop(task_id: str):
     env = make(task_id)
     env.reset(seed=0)
     actions = _actions(1000)
@@ -128,18 +146,14 @@ def single_env(task_id: str, seconds: float) -> float:
         if terminated or truncated:
             env.reset()
 
-    rate = _rate(step, seconds)
-    env.close()
-    return rate
+    return env, (step, 1)
 
 
-def async_env(task_id: str, seconds: float, num_envs: int = 2) -> float:
+def _async_loop(task_id: str, num_envs: int = 2):
     envs = make_vec(task_id, num_envs, "async")
     envs.reset(seed=0)
     actions = _actions(1000, num_envs)
-    rate = _rate(lambda i: envs.step(actions[i % 1000]), seconds, steps_per_call=num_envs)
-    envs.close()
-    return rate
+    return envs, (lambda i: envs.step(actions[i % 1000]), num_envs)
 
 
 def run(
@@ -149,19 +163,32 @@ def run(
     seconds: float = 2.0,
     vector: bool = True,
 ) -> list[Row]:
+    """Measures every configuration; the raw dm_control loops run before and after the rest
+    (the best of the two counts), and each config's single and async envs take turns."""
     domains, observations, backgrounds = list(domains), list(observations), list(backgrounds)
-    jobs = [(d, None, m) for d in domains for m in (RAW, RAW_RENDER)]
-    modes = ("single", "async x2") if vector else ("single",)
-    jobs += [(d, f"{o}-{b}", m) for d in domains for o in observations for b in backgrounds for m in modes]
-    rows, raw = [], {}
-    for domain, config, mode in tqdm(jobs, desc="kpbench bench", unit="config"):
-        if config is None:
-            raw[(domain, mode)] = raw_dm_control(domain, seconds, render=mode == RAW_RENDER)
-            rows.append(Row(domain, mode, "single", raw[(domain, mode)]))
-            continue
-        task_id = f"{domain}-{config}"
-        rate = single_env(task_id, seconds) if mode == "single" else async_env(task_id, seconds)
-        rows.append(Row(domain, config, mode, rate))
+    configs = [(d, f"{o}-{b}") for d in domains for o in observations for b in backgrounds]
+    progress = tqdm(total=4 * len(domains) + len(configs), desc="kpbench bench", unit="config")
+    raw: dict[tuple[str, str], float] = {}
+
+    def measure_raw() -> None:
+        for domain in domains:
+            for mode in (RAW, RAW_RENDER):
+                rate = raw_dm_control(domain, seconds, render=mode == RAW_RENDER)
+                raw[(domain, mode)] = max(raw.get((domain, mode), 0.0), rate)
+                progress.update()
+
+    measure_raw()
+    rows = []
+    for domain, config in configs:
+        made = [_single_loop(f"{domain}-{config}")] + ([_async_loop(f"{domain}-{config}")] if vector else [])
+        rates = _rates([loop for _, loop in made], seconds)
+        for (env, _), rate, mode in zip(made, rates, ("single", "async x2")):
+            env.close()
+            rows.append(Row(domain, config, mode, rate))
+        progress.update()
+    measure_raw()
+    progress.close()
+    rows = [Row(d, m, "single", raw[(d, m)]) for d in domains for m in (RAW, RAW_RENDER)] + rows
     single = {(r.domain, r.config): r.steps_per_s for r in rows if r.mode == "single"}
     for row in rows:
         row.vs_raw = row.steps_per_s / raw[(row.domain, RAW)]
@@ -184,10 +211,12 @@ def table(rows: list[Row]) -> str:
     return "\n".join(lines)
 
 
-def write_json(rows: list[Row], path: str, seconds: float) -> None:
+def write_json(rows: list[Row], path: str, seconds: float, steal: float) -> None:
     report = {
         "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "python": platform.python_version()},
         "seconds_per_config": seconds,
+        "repeats": REPEATS,
+        "cpu_steal_fraction": steal,
         "mujoco_gl": os.environ.get("MUJOCO_GL"),
         "rows": [dataclasses.asdict(r) for r in rows],
     }

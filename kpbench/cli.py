@@ -86,10 +86,13 @@ def _render(args: argparse.Namespace) -> None:
 def _bench(args: argparse.Namespace) -> None:
     from kpbench import bench
 
+    before = bench.cpu_times()
     rows = bench.run(args.domains, args.observations, args.backgrounds, seconds=args.seconds, vector=not args.no_vector)
+    steal = bench.steal_fraction(before, bench.cpu_times())
     print(bench.table(rows))
+    print(f"CPU time stolen by the hypervisor during the run: {steal:.1%} (timings are best of {bench.REPEATS})")
     if args.json:
-        bench.write_json(rows, args.json, args.seconds)
+        bench.write_json(rows, args.json, args.seconds, steal)
         print(f"wrote {args.json}")
 
 

@@ -14,3 +14,9 @@ def test_failed_write_leaves_nothing_at_the_final_path(tmp_path):
     assert list(tmp_path.iterdir()) == []
     media.save_png(target, np.zeros((8, 8, 3), np.uint8))
     assert [p.name for p in tmp_path.iterdir()] == ["frame.png"]
+
+
+def test_files_get_the_usual_permissions(tmp_path):
+    target = tmp_path / "frame.png"
+    media.save_png(target, np.zeros((8, 8, 3), np.uint8))
+    assert target.stat().st_mode & 0o044  # readable by others, as open() would have made it

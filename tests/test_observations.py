@@ -51,7 +51,7 @@ def _poses(env, count: int, rng: np.random.Generator):
     states = []
     env.reset(seed=int(rng.integers(1000)))
     for step, action in enumerate(random_actions(count * 5 // 2, seed=int(rng.integers(1000)))):
-        *_, truncated, info = env.step(action)
+        *_, info = env.step(action)
         if step % 5 == 0:
             states.append(info["state"])
     model = env.physics.model
