@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import logging
 from typing import Any
 
@@ -52,6 +53,9 @@ class KeypointEnv(gym.Env):
             raise ValueError(f"render_mode {render_mode!r} is not supported: use 'rgb_array' (or None)")
         self.render_mode = render_mode
         task = self.task_spec
+        registered = gym.registry.get(task.gym_id)
+        if registered is not None:  # as gymnasium.make would set it
+            self.spec = dataclasses.replace(registered, kwargs={**registered.kwargs, "render_mode": render_mode})
         domain = DOMAINS[task.domain]
         self._background = backgrounds.BACKGROUNDS[task.background]
         xml, assets = domain.model_and_assets()

@@ -19,9 +19,16 @@ if ! ldconfig -p 2>/dev/null | grep -q 'libEGL.so.1 '; then
 fi
 
 [ -x .venv/bin/python ] || "$PYTHON" -m venv .venv
-PIP=(.venv/bin/python -m pip --disable-pip-version-check -q)
-.venv/bin/python -c 'import torch' 2>/dev/null || "${PIP[@]}" install torch==2.13.0
-.venv/bin/python -c 'import kpbench' 2>/dev/null && .venv/bin/kpbench --version >/dev/null 2>&1 \
-  && .venv/bin/python -c 'import pytest, ruff' 2>/dev/null \
-  || "${PIP[@]}" install -e ".[test]"
+pip_install() {
+  # Some machines list local package folders that do not exist; pip warns once per package.
+  .venv/bin/python -m pip --disable-pip-version-check -q install "$@" \
+    2> >(grep -v "^WARNING: Location '.*' is ignored" >&2)
+}
+.venv/bin/python -c 'import torch' 2>/dev/null || pip_install torch==2.13.0
+# Reinstall whenever setup.py (and so the dependency list) changed since the last install.
+stamp=$(sha256sum setup.py | cut -c1-16)
+if [ "$(cat .venv/.kpbench-setup 2>/dev/null)" != "$stamp" ] || ! .venv/bin/kpbench --version >/dev/null 2>&1; then
+  pip_install -e ".[test]"
+  echo "$stamp" > .venv/.kpbench-setup
+fi
 echo "kpbench is set up in .venv ($(.venv/bin/kpbench --version))"
