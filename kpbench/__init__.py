@@ -9,6 +9,7 @@ learned from pixels? Tasks on dm_control's cheetah and walker, as Gymnasium envs
 # The GL back-end must be chosen before mujoco or dm_control is imported.
 from kpbench import glbackend  # noqa: F401  isort: skip
 
+from kpbench import errors
 from kpbench.env import KeypointEnv, make
 from kpbench.registry import TaskSpec, list_tasks, register_with_gymnasium, spec
 from kpbench.vector import make_vec
@@ -16,4 +17,4 @@ from kpbench.version import __version__
 
 register_with_gymnasium()
 
-__all__ = ["KeypointEnv", "TaskSpec", "__version__", "list_tasks", "make", "make_vec", "spec"]
+__all__ = ["KeypointEnv", "TaskSpec", "__version__", "errors", "list_tasks", "make", "make_vec", "spec"]

@@ -79,6 +79,7 @@ class KeypointEnv(gym.Env):
         pool = self._background.pool
         self._painter = backgrounds.TexturePainter(self._model, pool) if pool else None
         self._texture = self._background.name
+        self._unpainted: int | None = None  # pool texture chosen but not yet written to the model
         self._steps: int | None = None
         self._episode_steps = task.episode_steps
         self._frame: np.ndarray | None = None
@@ -120,7 +121,7 @@ class KeypointEnv(gym.Env):
         if self.render_mode is None:
             return None
         if self._frame is None:
-            self._frame = self._renderer.render(self._data)
+            self._frame = self._render_frame()
         return self._frame
 
     def close(self) -> None:
@@ -136,7 +137,7 @@ class KeypointEnv(gym.Env):
         self.physics.set_state(np.asarray(state, dtype=np.float64))
         self.physics.forward()
         self._frame = None
-        return self.render() if self.render_mode else self._renderer.render(self._data)
+        return self.render() if self.render_mode else self._render_frame()
 
     @property
     def texture(self) -> str:
@@ -158,9 +159,20 @@ class KeypointEnv(gym.Env):
         return action
 
     def _paint(self, index: int) -> None:
-        self._texture = self._painter.paint(index)
-        for texture_id in self._painter.texture_ids:
-            self._renderer.upload_texture(texture_id)
+        """Chooses pool texture ``index``; it is generated and uploaded only when a frame is drawn,
+        so that state-only tasks on textured backgrounds pay nothing per episode."""
+        pool = self._painter.pool
+        if not 0 <= index < pool.size:
+            raise ValueError(f"texture index {index} is outside pool {pool.name!r} (0 to {pool.size - 1})")
+        self._texture, self._unpainted = pool.texture_id(index), index
+
+    def _render_frame(self) -> np.ndarray:
+        if self._unpainted is not None:
+            self._painter.paint(self._unpainted)
+            for texture_id in self._painter.texture_ids:
+                self._renderer.upload_texture(texture_id)
+            self._unpainted = None
+        return self._renderer.render(self._data)
 
     def _painter_index(self, texture: str) -> int:
         if self._painter is None or not texture.startswith(f"{self._painter.pool.name}-"):
@@ -170,7 +182,7 @@ class KeypointEnv(gym.Env):
     def _observe(self) -> tuple[np.ndarray, dict[str, Any]]:
         state = self.robot.state()
         keypoints_camera = self.robot.keypoints_camera()
-        self._frame = self._renderer.render(self._data) if self._provider.needs_frame else None
+        self._frame = self._render_frame() if self._provider.needs_frame else None
         observation = self._provider.observe(StepView(state, keypoints_camera, self._frame))
         info = {
             "keypoints_2d": self.robot.project(keypoints_camera),
