@@ -18,8 +18,9 @@ setup(
     python_requires=">=3.10",
     # The repository keeps task definitions at top level (tasks/, like dm_control/suite); they are
     # installed as kpbench.tasks so that a generic top-level name never lands in site-packages.
-    packages=["kpbench", "kpbench.tasks"],
+    packages=["kpbench", "kpbench.datasets", "kpbench.tasks"],
     package_dir={"kpbench": "kpbench", "kpbench.tasks": "tasks"},
+    package_data={"kpbench.datasets": ["catalogue.json"]},
     install_requires=[
         "dm-control>=1.0.20",
         "mujoco>=3.1",
@@ -31,6 +32,7 @@ setup(
         "torch>=2.6",
         "rsl-rl-lib>=5.0",
         "tqdm>=4.60",
+        "onnxruntime>=1.17",
     ],
     extras_require={
         "test": ["pytest>=8", "pytest-timeout>=2.2", "ruff>=0.5"],

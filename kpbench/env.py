@@ -179,18 +179,24 @@ class KeypointEnv(gym.Env):
             raise ValueError(f"texture {texture!r} does not belong to background {self._background.name!r}")
         return int(texture.rsplit("-", 1)[1])
 
-    def _observe(self) -> tuple[np.ndarray, dict[str, Any]]:
-        state = self.robot.state()
-        keypoints_camera = self.robot.keypoints_camera()
-        self._frame = self._render_frame() if self._provider.needs_frame else None
-        observation = self._provider.observe(StepView(state, keypoints_camera, self._frame))
-        info = {
+    def keypoint_info(self) -> dict[str, Any]:
+        """The ``info`` of the current state: true keypoints, physics state, texture id."""
+        return self._info(self.robot.state(), self.robot.keypoints_camera())
+
+    def _info(self, state: np.ndarray, keypoints_camera: np.ndarray) -> dict[str, Any]:
+        return {
             "keypoints_2d": self.robot.project(keypoints_camera),
             "keypoints_3d": keypoints_camera.astype(np.float32),
             "state": state,
             "texture": self._texture,
         }
-        return observation, info
+
+    def _observe(self) -> tuple[np.ndarray, dict[str, Any]]:
+        state = self.robot.state()
+        keypoints_camera = self.robot.keypoints_camera()
+        self._frame = self._render_frame() if self._provider.needs_frame else None
+        observation = self._provider.observe(StepView(state, keypoints_camera, self._frame))
+        return observation, self._info(state, keypoints_camera)
 
 
 def make(task_id: str, **kwargs: Any) -> KeypointEnv:

@@ -1,25 +1,38 @@
-"""The one helper for files that must appear whole or not at all."""
+"""The one helper for files that must appear whole or not at all, and for the temporaries that a
+killed writer leaves behind."""
 
 from __future__ import annotations
 
 import contextlib
 import os
+import re
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 
+def _prefix(final: Path) -> str:
+    return f".{final.name}."
+
+
 @contextlib.contextmanager
-def atomic_path(final: str | os.PathLike) -> Iterator[Path]:
-    """Yields a temporary path beside ``final``; on success moves it into place with ``os.replace``,
-    on any error removes it. A reader never sees a partial file at ``final``."""
+def atomic_path(final: str | os.PathLike, verify: Callable[[Path], None] | None = None) -> Iterator[Path]:
+    """Yields a temporary path beside ``final``; on success runs ``verify`` on it (if given) and
+    moves it into place with ``os.replace``; on any error removes it. A reader never sees a
+    partial file at ``final``. The temporary's name carries the writer's pid, so that one left by
+    a killed writer can be told apart (``remove_stale_temporaries``)."""
     final = Path(final)
     final.parent.mkdir(parents=True, exist_ok=True)
-    fd, temporary = tempfile.mkstemp(prefix=f".{final.stem}.", suffix=f".tmp{final.suffix}", dir=final.parent)
+    # The final suffix stays last: writers such as OpenCV choose the format by it.
+    fd, temporary = tempfile.mkstemp(
+        prefix=f"{_prefix(final)}{os.getpid()}.", suffix=f".tmp{final.suffix}", dir=final.parent
+    )
     os.close(fd)
     temporary = Path(temporary)
     try:
         yield temporary
+        if verify is not None:
+            verify(temporary)
         # mkstemp makes the file private (0600); give it the mode a plain open() would have.
         umask = os.umask(0)
         os.umask(umask)
@@ -27,3 +40,27 @@ def atomic_path(final: str | os.PathLike) -> Iterator[Path]:
         os.replace(temporary, final)
     finally:
         temporary.unlink(missing_ok=True)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def remove_stale_temporaries(final: str | os.PathLike) -> list[Path]:
+    """Removes the temporaries of ``final`` whose writer is no longer running; returns them."""
+    final = Path(final)
+    pattern = re.compile(re.escape(_prefix(final)) + r"(\d+)\.[^/]*\.tmp" + re.escape(final.suffix) + "$")
+    removed = []
+    if final.parent.is_dir():
+        for candidate in final.parent.iterdir():
+            match = pattern.match(candidate.name)
+            if match and not _alive(int(match[1])):
+                candidate.unlink(missing_ok=True)
+                removed.append(candidate)
+    return removed

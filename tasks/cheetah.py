@@ -16,6 +16,10 @@ FLOOR_GEOM = "ground"
 # Every joint position but the unbounded horizontal root position "rootx", in model order.
 JOINT_POSITIONS = ("rootz", "rooty", "bthigh", "bshin", "bfoot", "fthigh", "fshin", "ffoot")
 
+# Root ranges of the "pose" dataset source (rootx in metres, rootz in metres from the initial
+# torso height, rooty in radians); the joints are drawn within their limits.
+POSE_ROOT_RANGES = {"rootx": (0.0, 20.0), "rootz": (-0.25, 0.25), "rooty": (-0.5, 0.5)}
+
 # (name, body, offset in the body's frame, metres): joints and the extremities of the limbs.
 # Toe and head offsets are the far ends of the foot and head capsules.
 KEYPOINTS = (

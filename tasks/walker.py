@@ -27,6 +27,10 @@ JOINT_POSITIONS = (
     "left_ankle",
 )
 
+# Root ranges of the "pose" dataset source (rootx in metres, rootz in metres from the initial
+# torso height of 1.3 m, rooty in radians: standing, leaning, lying); joints within their limits.
+POSE_ROOT_RANGES = {"rootx": (0.0, 20.0), "rootz": (-1.0, 0.05), "rooty": (-1.6, 1.6)}
+
 # (name, body, offset in the body's frame, metres). Both hips sit at the bottom of the torso,
 # one point in the side view; knees and ankles are where the joints are, toes the fronts of feet.
 KEYPOINTS = (

@@ -20,3 +20,20 @@ def test_files_get_the_usual_permissions(tmp_path):
     target = tmp_path / "frame.png"
     media.save_png(target, np.zeros((8, 8, 3), np.uint8))
     assert target.stat().st_mode & 0o044  # readable by others, as open() would have made it
+
+
+def test_stale_temporaries_of_dead_writers_are_removed(tmp_path):
+    import subprocess
+    import sys
+
+    from kpbench.fileio import remove_stale_temporaries
+
+    target = tmp_path / "data.h5"
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    stale = tmp_path / f".data.h5.{dead.stdout.strip()}.abc123.tmp.h5"
+    stale.write_bytes(b"partial")
+    with atomic_path(target) as live:  # our own, still being written: kept
+        assert remove_stale_temporaries(target) == [stale]
+        assert live.exists() and not stale.exists()
+        live.write_bytes(b"whole")
+    assert target.read_bytes() == b"whole"

@@ -1,0 +1,138 @@
+"""HDF5 keypoint datasets: collect, catalogue, download with verification, and reuse.
+
+>>> from kpbench import datasets
+>>> path = datasets.get("walker-black-10k-v0", generate=True)       # cached, verified
+>>> train = datasets.load("walker-black-10k-v0", split="train")     # a torch Dataset
+>>> frames = datasets.load(path, split="test", kind="numpy")        # no torch needed
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+from kpbench.datasets import catalogue, download, schema
+from kpbench.datasets.collection import Plan, collect
+from kpbench.datasets.reader import KeypointFrames
+from kpbench.datasets.schema import DatasetError
+from kpbench.fileio import remove_stale_temporaries
+
+__all__ = ["DatasetError", "KeypointFrames", "Plan", "collect", "get", "load", "publish", "resolve", "verify"]
+
+
+def resolve(name_or_path: str | os.PathLike) -> Path:
+    """A file path for a catalogue name (its cache path, which must exist) or a path."""
+    path = Path(name_or_path)
+    if path.suffix == ".h5" or path.exists():
+        return path
+    entries = catalogue.load()
+    catalogue.lookup(str(name_or_path), entries)
+    cached = catalogue.cache_path(str(name_or_path))
+    if not cached.exists():
+        raise DatasetError(
+            f"dataset {name_or_path!r} is not in the cache ({cached}): run `kpbench data get {name_or_path}`"
+        )
+    return cached
+
+
+def load(name_or_path: str | os.PathLike, split: str = "train", kind: str = "torch"):
+    """The frames of ``split`` with their keypoints and state: a ``torch.utils.data.Dataset``
+    (``kind="torch"``) or a ``KeypointFrames`` (``kind="numpy"``, no torch needed)."""
+    frames = KeypointFrames(resolve(name_or_path), split)
+    if kind == "numpy":
+        return frames
+    if kind != "torch":
+        raise ValueError(f"kind {kind!r} is not 'torch' or 'numpy'")
+    from kpbench.datasets.torch_dataset import KeypointDataset
+
+    return KeypointDataset(frames)
+
+
+def _local_build_is_sound(path: Path, entry: catalogue.Entry) -> bool:
+    """A file regenerated on this machine: frames from this GL driver, everything else exact."""
+    try:
+        with schema.open_checked(path) as file:
+            schema.verify_state(file, path)
+            return file.attrs["state_sha256"] == entry.state_sha256
+    except DatasetError:
+        return False
+
+
+def get(name: str, generate: bool = False, progress: bool = True, catalogue_path: str | None = None) -> Path:
+    """The verified cache path of catalogue dataset ``name``: reused if it checks out, else
+    downloaded (``$KPBENCH_DATA_URL`` first, then the catalogue's URLs), else, with
+    ``generate=True``, collected here."""
+    entry = catalogue.lookup(name, catalogue.load(catalogue_path))
+    final = catalogue.cache_path(name)
+    remove_stale_temporaries(final)
+    if final.exists():
+        if schema.file_sha256(final) == entry.sha256 or _local_build_is_sound(final, entry):
+            return final
+        print(f"{final}: corrupted (checksum and contents do not match the catalogue); fetching it again")
+        final.unlink()
+    mirror = os.environ.get("KPBENCH_DATA_URL")
+    urls = ([f"{mirror.rstrip('/')}/{name}.h5"] if mirror else []) + list(entry.urls)
+    try:
+        return download.fetch(urls, final, entry.sha256, entry.size, progress=progress)
+    except DatasetError as error:
+        if not generate:
+            raise DatasetError(
+                f"{error}; regenerate it locally with: kpbench data get {name} --generate "
+                f"(runs `{entry.collect_command}`)"
+            ) from None
+        print(f"{error}; generating it locally")
+    return collect(entry.plan, final, progress=progress, expected_state_sha256=entry.state_sha256)
+
+
+def verify(path: str | os.PathLike, catalogue_path: str | None = None) -> dict[str, Any]:
+    """Checks a file's schema and contents and, for a catalogue dataset, its sha256. Returns a
+    report; raises DatasetError on the first problem."""
+    path = Path(path)
+    with schema.open_checked(path) as file:
+        schema.verify_state(file, path)
+        info = schema.read_attributes(file)
+    report = {
+        "file": str(path),
+        "sha256": schema.file_sha256(path),
+        "frames": info["frames"],
+        "schema_version": info["schema_version"],
+        "state_sha256": info["state_sha256"],
+    }
+    entries = catalogue.load(catalogue_path)
+    if path.stem in entries:
+        entry = entries[path.stem]
+        if report["sha256"] == entry.sha256:
+            report["catalogue"] = "sha256 matches the catalogue"
+        elif info["state_sha256"] == entry.state_sha256:
+            report["catalogue"] = "a local build: frames from this machine's GL, everything else matches"
+        else:
+            raise DatasetError(f"{path}: sha256 and contents differ from catalogue entry {path.stem!r}")
+    return report
+
+
+def publish(path: str | os.PathLike, urls: tuple[str, ...] = ()) -> dict[str, Any]:
+    """The catalogue entry for a verified file."""
+    path = Path(path)
+    verify(path)
+    with schema.open_checked(path) as file:
+        info = schema.read_attributes(file)
+    plan = info["plan"]
+    return {
+        "name": path.stem,
+        "description": f"{info['frames']} frames of {info['task_id']} ({', '.join(info['sources'])})",
+        "collect": {
+            "task": plan["task_id"],
+            "frames": plan["frames"],
+            "sources": plan["sources"],
+            "seed": plan["seed"],
+            "episode_steps": plan["episode_steps"],
+            "shards": plan["shards"],
+        },
+        "urls": list(urls),
+        "sha256": schema.file_sha256(path),
+        "state_sha256": info["state_sha256"],
+        "size": path.stat().st_size,
+        "frames": info["frames"],
+        "attributes": {k: info[k] for k in ("task_id", "background", "keypoint_names", "episodes", "kpbench_version")},
+    }

@@ -1,0 +1,110 @@
+"""The catalogue of standard datasets (``catalogue.json``, shipped in the package) and the cache.
+
+Each entry names the exact collection that makes the dataset, the URLs it may be downloaded
+from, and the file's sha256, size and frame count as built on the reference machine. Frames
+depend on the GL driver, so a dataset regenerated elsewhere may differ in its frames (and so in
+its file sha256) but never in ``state_sha256``: keypoints, states, actions and splits.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import re
+from pathlib import Path
+
+from kpbench.datasets.collection import Plan
+from kpbench.datasets.schema import DatasetError
+
+CATALOGUE = Path(__file__).with_name("catalogue.json")
+_SHA256 = re.compile(r"^[0-9a-f]{64}$")
+
+
+@dataclasses.dataclass(frozen=True)
+class Entry:
+    name: str
+    description: str
+    plan: Plan
+    urls: tuple[str, ...]
+    sha256: str
+    state_sha256: str
+    size: int
+    frames: int
+
+    @property
+    def collect_command(self) -> str:
+        return self.plan.command.replace("FILE.h5", f"{self.name}.h5")
+
+
+def cache_dir() -> Path:
+    """``$KPBENCH_HOME`` (default ``~/.cache/kpbench``) / datasets."""
+    return Path(os.environ.get("KPBENCH_HOME") or Path.home() / ".cache" / "kpbench") / "datasets"
+
+
+def cache_path(name: str) -> Path:
+    return cache_dir() / f"{name}.h5"
+
+
+def _field(raw: dict, key: str, kind: type, where: str):
+    if key not in raw:
+        raise DatasetError(f"{where}: missing field {key!r}")
+    value = raw[key]
+    if not isinstance(value, kind) or (kind is int and isinstance(value, bool)):
+        raise DatasetError(f"{where}: field {key!r} must be {kind.__name__}, got {type(value).__name__}")
+    return value
+
+
+def _entry(raw: object, where: str) -> Entry:
+    if not isinstance(raw, dict):
+        raise DatasetError(f"{where}: an entry must be an object")
+    name = _field(raw, "name", str, where)
+    where = f"{where} ({name})"
+    collect = _field(raw, "collect", dict, where)
+    try:
+        plan = Plan(
+            task_id=_field(collect, "task", str, where),
+            frames=_field(collect, "frames", int, where),
+            sources=tuple(_field(collect, "sources", list, where)),
+            seed=_field(collect, "seed", int, where),
+            episode_steps=_field(collect, "episode_steps", int, where),
+            shards=_field(collect, "shards", int, where),
+        )
+    except (ValueError, TypeError) as error:
+        raise DatasetError(f"{where}: bad collect section ({error})") from None
+    urls = _field(raw, "urls", list, where)
+    if not all(isinstance(u, str) and re.match(r"^(https?|file)://", u) for u in urls):
+        raise DatasetError(f"{where}: field 'urls' must list http(s):// or file:// URLs")
+    digests = [_field(raw, key, str, where) for key in ("sha256", "state_sha256")]
+    if not all(_SHA256.match(d) for d in digests):
+        raise DatasetError(f"{where}: sha256 and state_sha256 must be 64 lowercase hex digits")
+    size, frames = _field(raw, "size", int, where), _field(raw, "frames", int, where)
+    if frames != plan.frames or size <= 0:
+        raise DatasetError(f"{where}: 'frames' must equal collect.frames and 'size' be positive")
+    return Entry(name, str(raw.get("description", "")), plan, tuple(urls), *digests, size, frames)
+
+
+def load(path: str | os.PathLike | None = None) -> dict[str, Entry]:
+    """The catalogue at ``path`` (default: the one shipped with kpbench), checked field by field."""
+    path = Path(path or os.environ.get("KPBENCH_CATALOGUE") or CATALOGUE)
+    try:
+        raw = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as error:
+        raise DatasetError(f"{path}: unreadable catalogue ({error})") from None
+    if not isinstance(raw, dict) or not isinstance(raw.get("datasets"), list):
+        raise DatasetError(f"{path}: a catalogue is an object with a 'datasets' list")
+    entries = [_entry(item, f"{path}: datasets[{i}]") for i, item in enumerate(raw["datasets"])]
+    names = [e.name for e in entries]
+    if len(set(names)) != len(names):
+        raise DatasetError(f"{path}: dataset names repeat")
+    return {e.name: e for e in entries}
+
+
+def lookup(name: str, catalogue: dict[str, Entry]) -> Entry:
+    if name not in catalogue:
+        import difflib
+
+        close = difflib.get_close_matches(name, catalogue, n=3)
+        hint = f"did you mean {', '.join(map(repr, close))}?" if close else "run `kpbench data list`"
+        raise DatasetError(f"unknown dataset {name!r}: {hint}")
+    return catalogue[name]

@@ -1,0 +1,249 @@
+"""``kpbench data collect``: frames, true keypoints and state from a task into one HDF5 file.
+
+The frames are split into a fixed number of shards (so the result never depends on how many
+cores a machine has); shards are collected in parallel worker processes, each into its own
+temporary file, then merged chunk by chunk without recompressing, checked, and moved into place.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import dataclasses
+import multiprocessing as mp
+import os
+import signal
+import time
+import zlib
+from pathlib import Path
+
+import h5py
+import numpy as np
+from tqdm import tqdm
+
+from kpbench import registry
+from kpbench.datasets import schema, sources
+from kpbench.env import make
+from kpbench.fileio import atomic_path, remove_stale_temporaries
+from kpbench.version import __version__
+
+TEST_FRACTION = 0.1
+_progress = None  # a shared frame counter, set in each worker
+
+
+@dataclasses.dataclass(frozen=True)
+class Plan:
+    """Everything that determines a collection; ``command`` reproduces it."""
+
+    task_id: str
+    frames: int
+    sources: tuple[str, ...]
+    seed: int
+    episode_steps: int = 250
+    shards: int = 2
+    noise: float = 0.3
+
+    def __post_init__(self) -> None:
+        if self.frames < 1 or self.episode_steps < 2 or self.shards < 1:
+            raise ValueError("--frames must be >= 1, --episode-steps >= 2 and --shards >= 1")
+        if not self.sources:
+            raise ValueError("give at least one --source")
+        for source in self.sources:
+            sources.parse(source, self.noise)  # refuses bad sources before any work starts
+        object.__setattr__(self, "task_id", registry.spec(self.task_id).id)  # canonical, versioned
+        object.__setattr__(self, "sources", tuple(self.sources))
+
+    @property
+    def command(self) -> str:
+        parts = ["kpbench data collect", self.task_id, f"--frames {self.frames}"]
+        parts += [f"--source {s}" for s in self.sources]
+        parts += [f"--seed {self.seed}", f"--episode-steps {self.episode_steps}", f"--shards {self.shards}"]
+        if any(s.startswith("policy:") for s in self.sources):
+            parts.append(f"--noise {self.noise}")
+        return " ".join([*parts, "--out FILE.h5"])
+
+    def shard_jobs(self) -> list[list[tuple[int, int]]]:
+        """Per shard, per source: (source index, frames)."""
+        return [
+            [(i, n) for i, n in enumerate(_split(shard_frames, len(self.sources))) if n > 0]
+            for shard_frames in _split(self.frames, self.shards)
+        ]
+
+
+def _split(total: int, parts: int) -> list[int]:
+    return [total // parts + (1 if i < total % parts else 0) for i in range(parts)]
+
+
+def _init_worker(counter) -> None:
+    global _progress
+    _progress = counter
+    try:  # Linux: die with the forkserver (which dies with the caller), even after a SIGKILL
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
+def _collect_shard(plan: Plan, shard: int, jobs: list[tuple[int, int]], path: str) -> str:
+    env = make(plan.task_id)
+    robot = env.robot
+    total = sum(n for _, n in jobs)
+    file = schema.create(path, total, robot.num_keypoints, env.physics.model.nq, env.physics.model.nv)
+    columns = {name: [] for name in schema.STATE_FIELDS}
+    row, episode = 0, 0
+    frames_out = file["frames"]
+    with file:
+        for source_index, count in jobs:
+            source = sources.parse(plan.sources[source_index], plan.noise)
+            rng = np.random.default_rng([plan.seed, shard, source_index])
+            lengths = [plan.episode_steps] * (count // plan.episode_steps)
+            lengths += [count % plan.episode_steps] if count % plan.episode_steps else []
+            for length in lengths:
+                (frames,) = source.episodes(env, rng, 1, length)
+                for step, frame in enumerate(frames):
+                    # Deflated here and written as the chunk itself: h5py's per-write overhead
+                    # and chunk cache cost more than the compression.
+                    chunk = zlib.compress(np.ascontiguousarray(frame.frame).tobytes(), schema.FRAME_COMPRESSION[1])
+                    frames_out.id.write_direct_chunk((row, 0, 0, 0), chunk)
+                    info = frame.info
+                    state = info["state"]
+                    values = {
+                        "keypoints_2d": info["keypoints_2d"],
+                        "keypoints_3d": info["keypoints_3d"],
+                        "camera_matrix": frame.camera_matrix,
+                        "qpos": state[: robot.velocity_slice.start],
+                        "qvel": state[robot.velocity_slice],
+                        "actions": frame.action,
+                        "rewards": frame.reward,
+                        "episode": episode,
+                        "step": step,
+                        "split": 0,
+                        "source": source_index,
+                        "texture": info["texture"].encode(),
+                    }
+                    for name, value in values.items():
+                        columns[name].append(value)
+                    row += 1
+                    if _progress is not None:
+                        with _progress.get_lock():
+                            _progress.value += 1
+                episode += 1
+        for name, values in columns.items():
+            file[name][...] = np.asarray(values, dtype=file[name].dtype)
+    env.close()
+    return path
+
+
+def _merge(plan: Plan, shard_paths: list[str], out: Path) -> None:
+    task = registry.spec(plan.task_id)
+    shards = [h5py.File(p, "r") for p in shard_paths]
+    try:
+        total = sum(s["frames"].shape[0] for s in shards)
+        k, nq, nv = shards[0]["keypoints_2d"].shape[1], shards[0]["qpos"].shape[1], shards[0]["qvel"].shape[1]
+        arrays = {name: np.concatenate([s[name][()] for s in shards]) for name in schema.STATE_FIELDS}
+        offsets = np.cumsum([0] + [int(s["episode"][-1]) + 1 for s in shards[:-1]])
+        arrays["episode"] = np.concatenate([s["episode"][()] + o for s, o in zip(shards, offsets)]).astype(np.int32)
+        test = _test_episodes(arrays["episode"], arrays["source"], plan.seed)
+        arrays["split"] = np.isin(arrays["episode"], test).astype(np.uint8)
+        with schema.create(out, total, k, nq, nv) as file:
+            row = 0
+            for shard in shards:
+                frames = shard["frames"]
+                for i in range(frames.shape[0]):  # compressed chunks copied as they are
+                    mask, chunk = frames.id.read_direct_chunk((i, 0, 0, 0))
+                    file["frames"].id.write_direct_chunk((row, 0, 0, 0), chunk, mask)
+                    row += 1
+            for name in schema.STATE_FIELDS:
+                file[name][...] = arrays[name]
+            env = make(plan.task_id)
+            schema.write_attributes(
+                file,
+                {
+                    "schema_version": schema.SCHEMA_VERSION,
+                    "kpbench_version": __version__,
+                    "task_id": task.id,
+                    "task_version": task.version,
+                    "domain": task.domain,
+                    "background": task.background,
+                    "render_settings": dataclasses.asdict(task.render),
+                    "camera_intrinsic": env.robot._intrinsic,
+                    "keypoint_names": list(env.robot.keypoint_names),
+                    "sources": list(plan.sources),
+                    "seed": plan.seed,
+                    "frames": total,
+                    "episodes": int(arrays["episode"].max()) + 1,
+                    "test_episodes": test,
+                    "command": plan.command,
+                    "plan": dataclasses.asdict(plan),
+                    "state_sha256": schema.state_digest(arrays),
+                },
+            )
+            env.close()
+    finally:
+        for shard in shards:
+            shard.close()
+
+
+def _test_episodes(episodes: np.ndarray, source: np.ndarray, seed: int) -> np.ndarray:
+    """About TEST_FRACTION of each source's episodes (at least one), drawn from ``seed``."""
+    rng = np.random.default_rng([seed, 7])
+    chosen = []
+    for s in np.unique(source):
+        candidates = np.unique(episodes[source == s])
+        count = max(1, round(TEST_FRACTION * len(candidates))) if len(candidates) > 1 else 0
+        chosen.extend(rng.choice(candidates, count, replace=False).tolist())
+    return np.array(sorted(chosen), dtype=np.int64)
+
+
+def _verifier(expected_state_sha256: str | None):
+    def verify(path: Path) -> None:
+        with schema.open_checked(path) as file:
+            schema.verify_state(file, path)
+            if expected_state_sha256 and file.attrs["state_sha256"] != expected_state_sha256:
+                raise schema.DatasetError(
+                    f"{path}: this collection's keypoints and states differ from the catalogue's "
+                    f"(state_sha256 {file.attrs['state_sha256'][:12]}… vs {expected_state_sha256[:12]}…): "
+                    "another kpbench, dm_control or MuJoCo version?"
+                )
+
+    return verify
+
+
+def collect(
+    plan: Plan,
+    out: str | os.PathLike,
+    processes: int | None = None,
+    progress: bool = True,
+    expected_state_sha256: str | None = None,
+) -> Path:
+    """Collects ``plan`` into ``out``; returns the path. Uses up to one process per core. The
+    file appears at ``out`` only once it passed its checks (and matched
+    ``expected_state_sha256``, if given)."""
+    out = Path(out)
+    for stale in remove_stale_temporaries(out):
+        print(f"removed {stale}, left by an interrupted collection")
+    jobs = plan.shard_jobs()
+    processes = max(1, min(len(jobs), processes or os.cpu_count() or 1))
+    with atomic_path(out, verify=_verifier(expected_state_sha256)) as temporary:
+        shard_paths = [f"{temporary.with_suffix('')}.shard{i}.tmp{out.suffix}" for i in range(len(jobs))]
+        context = mp.get_context("forkserver")
+        counter = context.Value("q", 0)
+        bar = tqdm(
+            total=plan.frames, desc=f"collect {registry.spec(plan.task_id).id}", unit="frame", disable=not progress
+        )
+        try:
+            with context.Pool(processes, initializer=_init_worker, initargs=(counter,)) as pool:
+                pending = [
+                    pool.apply_async(_collect_shard, (plan, i, job, p))
+                    for i, (job, p) in enumerate(zip(jobs, shard_paths))
+                ]
+                while not all(r.ready() for r in pending):
+                    time.sleep(0.2)
+                    bar.update(counter.value - bar.n)
+                for result in pending:
+                    result.get()  # raises a worker's error here
+            bar.update(counter.value - bar.n)
+            _merge(plan, shard_paths, temporary)
+        finally:
+            bar.close()
+            for path in shard_paths:
+                Path(path).unlink(missing_ok=True)
+    return out

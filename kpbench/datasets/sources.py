@@ -1,0 +1,127 @@
+"""Where the frames of a dataset come from: ``random`` actions, random ``pose``s, or a
+``policy:PATH`` (an ONNX policy, with action noise). Each source yields episodes of frames."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+
+from kpbench.env import KeypointEnv
+
+
+@dataclasses.dataclass
+class Frame:
+    frame: np.ndarray
+    info: dict
+    camera_matrix: np.ndarray
+    action: np.ndarray  # applied after this frame; zeros where none
+    reward: float  # of the step that led here; 0 at an episode's start
+
+
+def _frame(env: KeypointEnv, info: dict, action: np.ndarray, reward: float) -> Frame:
+    return Frame(env.render(), info, env.robot.camera_matrix(), action.astype(np.float32), reward)
+
+
+class Source:
+    """One kind of frames; ``episodes`` yields lists of ``Frame``, ``steps`` frames each."""
+
+    name: str
+
+    def episodes(self, env: KeypointEnv, rng: np.random.Generator, count: int, steps: int) -> Iterator[list[Frame]]:
+        raise NotImplementedError
+
+
+class RandomActions(Source):
+    """Uniform random actions from dm_control's random initial states."""
+
+    name = "random"
+
+    def episodes(self, env, rng, count, steps):
+        for _ in range(count):
+            _, info = env.reset(seed=int(rng.integers(2**31)))
+            yield list(_rollout(env, info, steps, lambda observation: rng.uniform(-1, 1, 6)))
+
+
+class RandomPoses(Source):
+    """Independent random joint configurations within the joint limits, with random root pitch,
+    height and position (ranges in the domain's ``POSE_ROOT_RANGES``), at rest. Each "episode"
+    shares one background texture."""
+
+    name = "pose"
+
+    def episodes(self, env, rng, count, steps):
+        model = env.physics.model
+        limited = np.flatnonzero(model.jnt_limited == 1)
+        low, high = model.jnt_range[limited].T
+        roots = {model.jnt_qposadr[model.name2id(j, "joint")]: r for j, r in env.robot.domain.POSE_ROOT_RANGES.items()}
+        zero = np.zeros(6, np.float32)
+        for _ in range(count):
+            _, info = env.reset(seed=int(rng.integers(2**31)))
+            episode = []
+            for _ in range(steps):
+                state = np.zeros_like(info["state"])
+                state[model.jnt_qposadr[limited]] = rng.uniform(low, high)
+                for address, (lo, hi) in roots.items():
+                    state[address] = rng.uniform(lo, hi)
+                env.restore(state)
+                episode.append(_frame(env, env.keypoint_info(), zero, 0.0))
+            yield episode
+
+
+class Policy(Source):
+    """An exported ONNX policy (observation -> action, as the baselines export them) acting on
+    the task's own observation, with Gaussian action noise of std ``noise``."""
+
+    def __init__(self, path: str, noise: float = 0.3) -> None:
+        self.name = f"policy:{path}"
+        self.path, self.noise = Path(path), noise
+        if self.path.suffix != ".onnx":
+            raise ValueError(f"policy {path}: only exported .onnx policies can be collected with (not checkpoints)")
+        if not self.path.is_file():
+            raise ValueError(f"policy {path}: no such file")
+        self._session = None
+
+    def _act(self, observation: np.ndarray) -> np.ndarray:
+        if self._session is None:
+            try:
+                import onnxruntime
+            except ImportError:
+                raise ValueError("policy sources need onnxruntime: pip install onnxruntime") from None
+            self._session = onnxruntime.InferenceSession(str(self.path), providers=["CPUExecutionProvider"])
+            self._input = self._session.get_inputs()[0].name
+        batch = np.asarray(observation, dtype=np.float32)[None]
+        return np.asarray(self._session.run(None, {self._input: batch})[0][0], dtype=np.float64)
+
+    def episodes(self, env, rng, count, steps):
+        for _ in range(count):
+            observation, info = env.reset(seed=int(rng.integers(2**31)))
+
+            def act(observation):
+                return np.clip(self._act(observation) + rng.normal(0, self.noise, 6), -1, 1)
+
+            yield list(_rollout(env, info, steps, act, observation))
+
+
+def _rollout(env, info, steps, act, observation=None) -> Iterator[Frame]:
+    reward = 0.0
+    for t in range(steps):
+        action = act(observation) if t < steps - 1 else np.zeros(6)
+        yield _frame(env, info, np.asarray(action), reward)
+        if t < steps - 1:
+            observation, reward, terminated, truncated, info = env.step(action)
+            if terminated or truncated:  # episodes are shorter than the task's; never expected
+                raise RuntimeError(f"{env.task_spec.id}: episode ended inside a dataset episode")
+
+
+def parse(spec: str, noise: float = 0.3) -> Source:
+    """``random``, ``pose`` or ``policy:PATH``."""
+    if spec == "random":
+        return RandomActions()
+    if spec == "pose":
+        return RandomPoses()
+    if spec.startswith("policy:"):
+        return Policy(spec.removeprefix("policy:"), noise)
+    raise ValueError(f"unknown source {spec!r}: use random, pose or policy:PATH.onnx")

@@ -1,0 +1,86 @@
+"""A small dataset collected once per session, and a real HTTP server on 127.0.0.1."""
+
+from __future__ import annotations
+
+import http.server
+import shutil
+import threading
+from pathlib import Path
+
+import pytest
+
+from kpbench import datasets
+from kpbench.datasets import download
+
+SMALL = datasets.Plan("walker-joints-textured", 240, ("random", "pose"), seed=3, episode_steps=40)
+
+
+@pytest.fixture(scope="session")
+def small_dataset(tmp_path_factory) -> Path:
+    return datasets.collect(SMALL, tmp_path_factory.mktemp("data") / "small.h5", progress=False)
+
+
+@pytest.fixture
+def dataset_copy(small_dataset, tmp_path) -> Path:
+    copy = tmp_path / "copy.h5"
+    shutil.copyfile(small_dataset, copy)
+    return copy
+
+
+class _Handler(http.server.BaseHTTPRequestHandler):
+    """Serves the server's files with Range support; paths under /cut/ stop half-way once."""
+
+    def log_message(self, *args) -> None:  # keep test output quiet
+        pass
+
+    def do_GET(self) -> None:
+        server = self.server
+        server.requests.append((self.path, self.headers.get("Range")))
+        cut = self.path.startswith("/cut/")
+        name = self.path.removeprefix("/cut/").lstrip("/")
+        path = server.root / name
+        if not path.is_file():
+            self.send_error(404, "Not Found")
+            return
+        data = path.read_bytes()
+        start = 0
+        if self.headers.get("Range"):
+            start = int(self.headers["Range"].removeprefix("bytes=").split("-")[0])
+            if start >= len(data):
+                self.send_error(416, "Range Not Satisfiable")
+                return
+            self.send_response(206)
+            self.send_header("Content-Range", f"bytes {start}-{len(data) - 1}/{len(data)}")
+        else:
+            self.send_response(200)
+        body = data[start:]
+        self.send_header("Content-Length", str(len(body)))
+        self.end_headers()
+        if cut and not server.cut_done:
+            server.cut_done = True
+            self.wfile.write(body[: len(body) // 2])
+            self.wfile.flush()
+            self.connection.shutdown(2)  # the transfer dies mid-file
+            return
+        self.wfile.write(body)
+
+
+@pytest.fixture
+def http_server(tmp_path):
+    root = tmp_path / "served"
+    root.mkdir()
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), _Handler)
+    server.root, server.requests, server.cut_done = root, [], False
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    server.url = f"http://127.0.0.1:{server.server_address[1]}"
+    yield server
+    server.shutdown()
+    server.server_close()
+
+
+@pytest.fixture(autouse=True)
+def isolated_cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("KPBENCH_HOME", str(tmp_path / "home"))
+    monkeypatch.delenv("KPBENCH_DATA_URL", raising=False)
+    monkeypatch.setattr(download, "BACKOFF_SECONDS", 0.01)

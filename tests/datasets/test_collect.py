@@ -1,0 +1,144 @@
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+import kpbench
+from kpbench import datasets
+from kpbench.datasets import schema
+
+from .conftest import SMALL
+
+
+def test_keypoints_in_the_file_match_the_env(small_dataset):
+    """Each stored frame, restored into a fresh env from its state and texture, has the stored
+    keypoints and frame; and a stored random-action episode replays step by step."""
+    frames = datasets.load(small_dataset, split="all", kind="numpy")
+    env = kpbench.make(frames.info()["task_id"])
+    env.reset(seed=0)
+    with schema.open_checked(small_dataset) as file:
+        textures = [t.decode() for t in file["texture"][()]]
+    for i in range(0, len(frames), 7):
+        item = frames[i]
+        frame = env.restore(np.concatenate([item["qpos"], item["qvel"]]), textures[i])
+        np.testing.assert_array_equal(env.keypoint_info()["keypoints_2d"], item["keypoints_2d"])
+        np.testing.assert_array_equal(frame, item["frame"])
+    # The first episode comes from random actions: replay its actions from its first state.
+    first = frames.batch(np.flatnonzero(frames._columns["episode"] == 0))
+    env.restore(np.concatenate([first["qpos"][0], first["qvel"][0]]), textures[0])
+    for step in range(1, 10):
+        _, reward, _, _, info = env.step(first["actions"][step - 1])
+        np.testing.assert_allclose(info["keypoints_2d"], first["keypoints_2d"][step], atol=0.05)
+        assert reward == pytest.approx(first["rewards"][step], abs=1e-3)
+    env.close()
+
+
+def test_same_seed_same_file(small_dataset, tmp_path):
+    again = datasets.collect(SMALL, tmp_path / "again.h5", progress=False)
+    assert schema.file_sha256(again) == schema.file_sha256(small_dataset)  # same machine, same GL
+    other = datasets.collect(
+        datasets.Plan(SMALL.task_id, 60, SMALL.sources, seed=4, episode_steps=40), tmp_path / "other.h5", progress=False
+    )
+    with schema.open_checked(other) as a, schema.open_checked(small_dataset) as b:
+        assert not np.array_equal(a["qpos"][:10], b["qpos"][:10])
+
+
+def test_pose_source_spans_the_joint_limits(small_dataset):
+    frames = datasets.load(small_dataset, split="all", kind="numpy")
+    pose = frames.batch(np.flatnonzero(frames._columns["step"] >= 0))
+    with schema.open_checked(small_dataset) as file:
+        source = file["source"][()]
+    angles = pose["qpos"][source == 1][:, 3:]
+    env = kpbench.make("walker-joints")
+    low, high = env.physics.model.jnt_range[3:].T
+    assert (angles >= low - 1e-9).all() and (angles <= high + 1e-9).all()
+    assert (angles.max(0) - angles.min(0) > 0.5 * (high - low)).all()  # diverse, not near one pose
+    assert (pose["qvel"][source == 1] == 0).all()
+
+
+def test_bad_plans_are_refused_before_any_work():
+    with pytest.raises(ValueError, match="unknown source"):
+        datasets.Plan("walker-joints", 10, ("teleport",), seed=0)
+    with pytest.raises(ValueError, match="onnx"):
+        datasets.Plan("walker-joints", 10, ("policy:model.pt",), seed=0)
+    with pytest.raises(kpbench.errors.UnknownTaskError):
+        datasets.Plan("walker-jump", 10, ("random",), seed=0)
+
+
+def test_sigkill_leaves_no_file_and_the_next_run_cleans_up(tmp_path):
+    out = tmp_path / "killed.h5"
+    command = [
+        sys.executable,
+        "-m",
+        "kpbench.cli",
+        "data",
+        "collect",
+        "cheetah-joints",
+        "--frames",
+        "20000",
+        "--source",
+        "random",
+        "--seed",
+        "0",
+        "--out",
+        str(out),
+    ]
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 60
+    while not any(p.name.endswith(".shard0.tmp.h5") for p in tmp_path.iterdir()) and time.time() < deadline:
+        time.sleep(0.2)
+    time.sleep(1.0)
+    process.send_signal(signal.SIGKILL)
+    process.wait()
+    time.sleep(0.5)
+    assert not out.exists()
+    leftovers = [p for p in tmp_path.iterdir() if p.name.startswith(".killed.h5.")]
+    assert leftovers  # only temporaries, named after the final file and the dead writer's pid
+    result = subprocess.run([*command[:7], "200", *command[8:]], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    assert "left by an interrupted collection" in result.stdout
+    assert datasets.verify(out)["frames"] == 200
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["killed.h5"]
+
+
+def _linear_onnx_policy(path, obs_dim=17, act_dim=6):
+    import onnx
+    from onnx import TensorProto, helper, numpy_helper
+
+    rng = np.random.default_rng(0)
+    weights = numpy_helper.from_array(rng.normal(0, 0.3, (obs_dim, act_dim)).astype(np.float32), "W")
+    graph = helper.make_graph(
+        [helper.make_node("MatMul", ["obs", "W"], ["h"]), helper.make_node("Tanh", ["h"], ["actions"])],
+        "policy",
+        [helper.make_tensor_value_info("obs", TensorProto.FLOAT, [1, obs_dim])],
+        [helper.make_tensor_value_info("actions", TensorProto.FLOAT, [1, act_dim])],
+        initializer=[weights],
+    )
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+    model.ir_version = 8
+    onnx.save(model, path)
+    return weights
+
+
+def test_policy_source_drives_the_robot_with_noise(tmp_path):
+    policy = tmp_path / "policy.onnx"
+    _linear_onnx_policy(policy)
+    plan = datasets.Plan("walker-joints", 40, (f"policy:{policy}",), seed=0, episode_steps=20, shards=1, noise=0.0)
+    path = datasets.collect(plan, tmp_path / "policy.h5", progress=False)
+    frames = datasets.load(path, split="all", kind="numpy")
+    batch = frames.batch(np.arange(len(frames)))
+    acting = batch["step"] < 19  # the last frame of an episode applies no action
+    assert (np.abs(batch["actions"][acting]) > 0).any() and (np.abs(batch["actions"]) <= 1).all()
+    env = kpbench.make("walker-joints")  # with noise 0 the stored actions are the policy's own
+    import onnxruntime
+
+    session = onnxruntime.InferenceSession(str(policy), providers=["CPUExecutionProvider"])
+    env.reset(seed=0)
+    env.restore(np.concatenate([batch["qpos"][0], batch["qvel"][0]]))
+    observation = np.concatenate([env.robot.joint_positions(), env.robot.qvel]).astype(np.float32)
+    expected = session.run(None, {"obs": observation[None]})[0][0]
+    np.testing.assert_allclose(batch["actions"][0], expected, atol=1e-5)
+    assert frames.info()["sources"] == [f"policy:{policy}"]

@@ -1,0 +1,67 @@
+import json
+import subprocess
+import sys
+
+import pytest
+
+from kpbench import cli, datasets
+
+DATA_COMMANDS = ["collect", "list", "get", "verify", "publish", "bench"]
+
+
+def kpbench_cli(*args, env=None):
+    return subprocess.run(
+        [sys.executable, "-m", "kpbench.cli", *args], capture_output=True, text=True, timeout=300, env=env
+    )
+
+
+@pytest.mark.parametrize("command", [[], *([c] for c in DATA_COMMANDS)])
+def test_help(command, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        cli.main(["data", *command, "--help"])
+    assert exit_info.value.code == 0 and "usage: kpbench data" in capsys.readouterr().out
+
+
+def test_list_shows_the_catalogue_and_the_cache(capsys):
+    assert cli.main(["data", "list"]) == 0
+    out = capsys.readouterr().out
+    for name in ("cheetah-black-10k-v0", "walker-black-10k-v0", "cheetah-textured-10k-v0", "walker-textured-10k-v0"):
+        assert name in out
+    assert " no " in out and "kpbench data collect walker-joints-v0 --frames 10000" in out
+
+
+def test_collect_verify_publish_get(tmp_path, small_dataset, capsys):
+    out = tmp_path / "cli.h5"
+    assert (
+        cli.main(
+            [
+                "data",
+                "collect",
+                "cheetah-joints",
+                "--frames",
+                "60",
+                "--source",
+                "random",
+                "--episode-steps",
+                "30",
+                "--seed",
+                "2",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
+    assert "wrote" in capsys.readouterr().out and datasets.verify(out)["frames"] == 60
+    entry = datasets.publish(small_dataset, (small_dataset.as_uri(),))
+    entry["name"] = "tiny-v0"
+    catalogue_file = tmp_path / "catalogue.json"
+    catalogue_file.write_text(json.dumps({"datasets": [entry]}))
+    assert cli.main(["data", "get", "tiny-v0", "--catalogue", str(catalogue_file)]) == 0
+    assert capsys.readouterr().out.strip().endswith("tiny-v0.h5")
+
+
+def test_get_without_a_url_says_how_to_generate():
+    result = kpbench_cli("data", "get", "walker-black-10k-v0")
+    assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1
+    assert "kpbench data get walker-black-10k-v0 --generate" in result.stderr
