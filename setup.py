@@ -32,6 +32,7 @@ setup(
         "torch>=2.6",
         "rsl-rl-lib>=5.0",
         "tqdm>=4.60",
+        "safetensors>=0.4",
         "onnxruntime>=1.17",
     ],
     extras_require={

@@ -217,6 +217,84 @@ def _add_data_commands(commands) -> None:
     p.set_defaults(run=_data_bench)
 
 
+def _detector_train(args: argparse.Namespace) -> None:
+    import torch
+
+    from kpbench.detector.model import DetectorConfig
+    from kpbench.detector.train import train
+
+    torch.set_num_threads(args.threads)
+    config = DetectorConfig(keypoints=args.keypoints, arch=args.arch, conditional=args.conditional)
+    command = " ".join(["kpbench", "detector", "train", *sys.argv[3:]]) if len(sys.argv) > 3 else ""
+    card = train(
+        args.dataset,
+        args.out,
+        config,
+        args.steps,
+        args.batch_size,
+        args.lr,
+        args.seed,
+        args.eval_every,
+        command=command,
+    )
+    print(json.dumps(card["quality"]["error_pct_of_width"], indent=2))
+    print(f"wrote {args.out}/detector.safetensors and detector.json")
+
+
+def _detector_eval(args: argparse.Namespace) -> None:
+    from kpbench.datasets import resolve
+    from kpbench.detector import evaluate, weights
+
+    detector, _ = weights.load(args.checkpoint)
+    path = resolve(args.dataset)
+    report = evaluate.evaluate(detector, evaluate.Split.load(path, "train"), evaluate.Split.load(path, "test"))
+    print(f"{'method':12} {'error % of width':>16}")
+    for name, value in report["error_pct_of_width"].items():
+        print(f"{name:12} {value:16.2f}")
+    jitter = report["jitter"]
+    print(
+        f"jitter: {jitter['still_px']:.2f} px still, {jitter['moving_px']:.2f} px moving; "
+        f"held-out reconstruction loss {report['heldout_reconstruction_loss']:.5f}"
+    )
+    if args.json:
+        from kpbench.fileio import atomic_path
+
+        with atomic_path(args.json) as temporary:
+            temporary.write_text(json.dumps(report, indent=2))
+
+
+def _add_detector_commands(commands) -> None:
+    detector = commands.add_parser(
+        "detector",
+        help="train and evaluate the unsupervised keypoint detector",
+        description="The unsupervised keypoint detector (Jakab et al. 2018).",
+    )
+    sub = detector.add_subparsers(dest="detector_command", required=True, metavar="DETECTOR_COMMAND")
+    p = sub.add_parser("train", help="train a detector on a dataset", description="Train (or resume) a detector.")
+    p.add_argument("--dataset", required=True, help="catalogue name or .h5 file")
+    p.add_argument("--out", required=True, help="output folder (resumes from its checkpoint.pt)")
+    p.add_argument("--arch", default="lean", choices=["lean", "vgg"], help="encoder (default lean)")
+    p.add_argument("--conditional", action="store_true", help="decoder also sees another frame of the episode")
+    p.add_argument("--keypoints", type=int, default=10, help="K (default 10)")
+    p.add_argument("--steps", type=int, default=5000, help="Adam steps (default 5000)")
+    p.add_argument("--batch-size", type=int, default=32)
+    p.add_argument("--lr", type=float, default=1e-4, help="Adam learning rate (default 1e-4, the study's)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--eval-every", type=int, default=1000, help="steps between evaluations and checkpoints")
+    p.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
+    p.set_defaults(run=_detector_train)
+    p = sub.add_parser(
+        "eval",
+        help="keypoint quality beside three controls",
+        description="Linear-regression keypoint error (% of width) on the test split, beside "
+        "the mean-pose, random-init and PCA-20 controls; jitter; held-out reconstruction loss.",
+    )
+    p.add_argument("checkpoint", help="a trained detector's folder or detector.safetensors")
+    p.add_argument("--dataset", required=True, help="catalogue name or .h5 file")
+    p.add_argument("--json", metavar="FILE", help="also write the report as JSON")
+    p.set_defaults(run=_detector_eval)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="kpbench",
@@ -261,6 +339,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-vector", action="store_true", help="skip the async x2 vector envs")
     p.set_defaults(run=_bench)
     _add_data_commands(commands)
+    _add_detector_commands(commands)
     return parser
 
 

@@ -7,14 +7,14 @@ import pytest
 
 from kpbench import cli
 
-COMMANDS = ["list", "info", "render", "bench"]
+COMMANDS = ["list", "info", "render", "bench", "data", "detector", "detector train", "detector eval"]
 
 
 def kpbench_cli(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "kpbench.cli", *args], capture_output=True, text=True, timeout=300)
 
 
-@pytest.mark.parametrize("command", [[], *([c] for c in COMMANDS)])
+@pytest.mark.parametrize("command", [[], *(c.split() for c in COMMANDS)])
 def test_help_on_every_command(command, capsys):
     with pytest.raises(SystemExit) as exit_info:
         cli.main([*command, "--help"])

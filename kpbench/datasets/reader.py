@@ -19,7 +19,18 @@ import numpy as np
 from kpbench.datasets import schema
 from kpbench.datasets.schema import DatasetError
 
-ITEM_FIELDS = ("keypoints_2d", "keypoints_3d", "camera_matrix", "qpos", "qvel", "actions", "rewards", "episode", "step")
+ITEM_FIELDS = (
+    "keypoints_2d",
+    "keypoints_3d",
+    "camera_matrix",
+    "qpos",
+    "qvel",
+    "actions",
+    "rewards",
+    "episode",
+    "step",
+    "source",
+)
 
 
 class KeypointFrames:
@@ -53,7 +64,6 @@ class KeypointFrames:
             frames.id.chunk_iter(index)
         if (self._sizes[self.rows] == 0).any():
             raise DatasetError(f"{self.path}: some frames were never written; collect or download it again")
-
 
     def info(self) -> dict[str, Any]:
         """The file's attributes: task, background, render settings, sources, seed, command..."""

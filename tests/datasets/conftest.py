@@ -1,30 +1,13 @@
-"""A small dataset collected once per session, and a real HTTP server on 127.0.0.1."""
+"""A real HTTP server on 127.0.0.1, and a private cache for every test."""
 
 from __future__ import annotations
 
 import http.server
-import shutil
 import threading
-from pathlib import Path
 
 import pytest
 
-from kpbench import datasets
 from kpbench.datasets import download
-
-SMALL = datasets.Plan("walker-joints-textured", 240, ("random", "pose"), seed=3, episode_steps=40)
-
-
-@pytest.fixture(scope="session")
-def small_dataset(tmp_path_factory) -> Path:
-    return datasets.collect(SMALL, tmp_path_factory.mktemp("data") / "small.h5", progress=False)
-
-
-@pytest.fixture
-def dataset_copy(small_dataset, tmp_path) -> Path:
-    copy = tmp_path / "copy.h5"
-    shutil.copyfile(small_dataset, copy)
-    return copy
 
 
 class _Handler(http.server.BaseHTTPRequestHandler):

@@ -10,7 +10,7 @@ import kpbench
 from kpbench import datasets
 from kpbench.datasets import schema
 
-from .conftest import SMALL
+from conftest import SMALL
 
 
 def test_keypoints_in_the_file_match_the_env(small_dataset):

@@ -6,7 +6,7 @@ import pytest
 from kpbench import datasets
 from kpbench.datasets import DatasetError, catalogue, schema
 
-from .conftest import SMALL
+from conftest import SMALL
 
 
 def _catalogue(tmp_path, file, urls, sha256=None, size=None, name="small-v0"):

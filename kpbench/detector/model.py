@@ -1,0 +1,124 @@
+"""The unsupervised keypoint detector (after Jakab et al. 2018, as in the study's section 5.1).
+
+encoder: frame (B, 3, 128, 128) -> K heatmaps (B, K, 32, 32)
+spatial softmax: each heatmap -> a distribution over its 32x32 cells; keypoint k = its expected
+    (x, y), in [-1, 1] image coordinates; confidence k = the mass within one cell of its peak
+Gaussian maps: each keypoint redrawn as exp(-|p - u_k|^2 / 2 sigma^2) on a 32x32 grid
+decoder: Gaussian maps (+ appearance features of another frame, if conditional) -> frame
+
+The decoder works at 32x32 and reconstructs the frame at 64x64 (``RECONSTRUCTION``), compared with
+the frame averaged down to that size: a limb is still 3 pixels wide there, and a full-resolution
+decoder made training 3x slower.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import torch
+from torch import nn
+
+HEATMAP = 32  # heatmap and Gaussian-map resolution
+RECONSTRUCTION = 64  # the decoder's output resolution
+ARCHS = ("lean", "vgg")
+
+
+@dataclasses.dataclass(frozen=True)
+class DetectorConfig:
+    keypoints: int = 10
+    arch: str = "lean"
+    conditional: bool = False
+    sigma: float = 0.08  # Gaussian width, in [-1, 1] image units (about 5 pixels at 128x128)
+    decoder_channels: int = 32
+
+    def __post_init__(self) -> None:
+        if self.arch not in ARCHS:
+            raise ValueError(f"arch {self.arch!r} is not one of {ARCHS}")
+        if self.keypoints < 1 or self.sigma <= 0:
+            raise ValueError("keypoints must be >= 1 and sigma > 0")
+
+
+def _conv(c_in: int, c_out: int, kernel: int = 3, stride: int = 1) -> list[nn.Module]:
+    return [nn.Conv2d(c_in, c_out, kernel, stride, kernel // 2), nn.ReLU(inplace=True)]
+
+
+def _encoder(arch: str) -> tuple[nn.Sequential, int]:
+    """Frame -> features at 32x32; returns the module and its channel count."""
+    if arch == "lean":  # a stride-2 first layer keeps CPU inference above 1,000 frames/s
+        layers = _conv(3, 16, 5, 2) + _conv(16, 16) + _conv(16, 32, 3, 2) + _conv(32, 32)
+        return nn.Sequential(*layers), 32
+    # VGG16-style: 3x3 convolutions in pairs, doubling channels after each 2x2 max-pool
+    layers = _conv(3, 64) + _conv(64, 64) + [nn.MaxPool2d(2)]
+    layers += _conv(64, 128) + _conv(128, 128) + [nn.MaxPool2d(2)]
+    layers += _conv(128, 256) + _conv(256, 256) + _conv(256, 256)
+    return nn.Sequential(*layers), 256
+
+
+def spatial_softmax(heatmaps: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """(B, K, H, W) logits -> keypoints (B, K, 2) as (x, y) in [-1, 1], confidence (B, K) in
+    [0, 1] (probability mass in the 3x3 cells around the peak), and the distributions."""
+    b, k, h, w = heatmaps.shape
+    probabilities = torch.softmax(heatmaps.reshape(b, k, h * w), dim=-1).reshape(b, k, h, w)
+    xs = torch.linspace(-1, 1, w, device=heatmaps.device, dtype=heatmaps.dtype)
+    ys = torch.linspace(-1, 1, h, device=heatmaps.device, dtype=heatmaps.dtype)
+    x = (probabilities.sum(dim=2) * xs).sum(dim=-1)
+    y = (probabilities.sum(dim=3) * ys).sum(dim=-1)
+    peak = nn.functional.max_pool2d(
+        nn.functional.avg_pool2d(probabilities, 3, 1, 1, count_include_pad=False) * 9, (h, w)
+    ).reshape(b, k)
+    return torch.stack([x, y], dim=-1), peak.clamp(0, 1), probabilities
+
+
+def gaussian_maps(keypoints: torch.Tensor, sigma: float, size: int = HEATMAP) -> torch.Tensor:
+    """(B, K, 2) keypoints in [-1, 1] -> (B, K, size, size) maps peaking at 1 on each keypoint."""
+    grid = torch.linspace(-1, 1, size, device=keypoints.device, dtype=keypoints.dtype)
+    dx = (grid[None, None, None, :] - keypoints[..., 0, None, None]) ** 2
+    dy = (grid[None, None, :, None] - keypoints[..., 1, None, None]) ** 2
+    return torch.exp(-(dx + dy) / (2 * sigma**2))
+
+
+class KeypointDetector(nn.Module):
+    """``forward(frames)`` -> keypoints (B, K, 2) in [-1, 1], confidence (B, K).
+    ``reconstruct(frames, appearance_frames)`` -> the decoder's frames, for training."""
+
+    def __init__(self, config: DetectorConfig = DetectorConfig()) -> None:
+        super().__init__()
+        self.config = config
+        features, channels = _encoder(config.arch)
+        self.encoder = nn.Sequential(features, nn.Conv2d(channels, config.keypoints, 1))
+        c = config.decoder_channels
+        appearance = c if config.conditional else 0
+        if config.conditional:  # Jakab's appearance path: another frame of the same episode
+            self.appearance = nn.Sequential(*(_conv(3, 16, 5, 2) + _conv(16, c, 3, 2) + _conv(c, c)))
+        self.decoder = nn.Sequential(
+            *_conv(config.keypoints + appearance, c),
+            *_conv(c, c),
+            nn.Upsample(scale_factor=2, mode="nearest"),
+            *_conv(c, c // 2),
+            nn.Conv2d(c // 2, 3, 3, 1, 1),
+        )
+
+    @staticmethod
+    def prepare(frames: torch.Tensor) -> torch.Tensor:
+        """uint8 (B, 128, 128, 3) -> float (B, 3, 128, 128) in [0, 1]; floats pass through."""
+        if frames.dtype == torch.uint8:
+            frames = frames.permute(0, 3, 1, 2).float() / 255
+        return frames
+
+    def forward(self, frames: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        keypoints, confidence, _ = spatial_softmax(self.encoder(self.prepare(frames)))
+        return keypoints, confidence
+
+    @staticmethod
+    def target(frames: torch.Tensor) -> torch.Tensor:
+        """What ``reconstruct`` is compared with: the frame averaged down to 64x64."""
+        return nn.functional.adaptive_avg_pool2d(KeypointDetector.prepare(frames), RECONSTRUCTION)
+
+    def reconstruct(self, frames: torch.Tensor, appearance_frames: torch.Tensor | None = None) -> torch.Tensor:
+        keypoints, _ = self(frames)
+        maps = gaussian_maps(keypoints, self.config.sigma)
+        if self.config.conditional:
+            if appearance_frames is None:
+                raise ValueError("a conditional detector reconstructs from appearance frames too")
+            maps = torch.cat([maps, self.appearance(self.prepare(appearance_frames))], dim=1)
+        return self.decoder(maps)

@@ -1,0 +1,155 @@
+"""``kpbench detector train``: L2 reconstruction through the keypoint bottleneck, Adam.
+
+Writes, in ``out``: ``checkpoint.pt`` (model, optimizer, step, RNG: resumable, read back with
+``weights_only=True``), TensorBoard logs in ``tensorboard/`` (train and held-out reconstruction
+loss, the keypoint metric, overlay images), and at the end ``detector.safetensors`` with its
+``detector.json`` card (config, training command, dataset and its sha256, quality report).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from kpbench import media
+from kpbench.datasets import resolve, schema
+from kpbench.detector import evaluate, weights
+from kpbench.detector.model import DetectorConfig, KeypointDetector
+from kpbench.fileio import atomic_path
+
+
+def _partners(episode: np.ndarray) -> list[np.ndarray]:
+    """For each frame, the frames of its episode (appearance sources of a conditional model)."""
+    by_episode: dict[int, list[int]] = {}
+    for i, e in enumerate(episode):
+        by_episode.setdefault(int(e), []).append(i)
+    groups = {e: np.array(rows) for e, rows in by_episode.items()}
+    return [groups[int(e)] for e in episode]
+
+
+def overlay_grid(detector: KeypointDetector, frames: np.ndarray, columns: int = 4) -> np.ndarray:
+    """Frames with their learned keypoints (colour = index, size = confidence)."""
+    keypoints, confidence = evaluate.detect(detector, frames)
+    pixels = (keypoints + 1) / 2 * (frames.shape[2] - 1)
+    return media.grid([media.overlay_keypoints(f, p, 2, c) for f, p, c in zip(frames, pixels, confidence)], columns)
+
+
+def train(
+    dataset: str | os.PathLike,
+    out: str | os.PathLike,
+    config: DetectorConfig | None = None,
+    steps: int = 5000,
+    batch_size: int = 32,
+    lr: float = 1e-4,
+    seed: int = 0,
+    eval_every: int = 1000,
+    progress: bool = True,
+    command: str = "",
+) -> dict[str, Any]:
+    """Trains (or resumes) a detector in ``out``; returns its card."""
+    from torch.utils.tensorboard import SummaryWriter
+
+    config = config or DetectorConfig()
+    out, path = Path(out), resolve(dataset)
+    out.mkdir(parents=True, exist_ok=True)
+    train_split, test_split = evaluate.Split.load(path, "train"), evaluate.Split.load(path, "test")
+    torch.manual_seed(seed)
+    detector = KeypointDetector(config)
+    optimizer = torch.optim.Adam(detector.parameters(), lr=lr)
+    rng = np.random.default_rng(seed)
+    start = 0
+    checkpoint_path = out / "checkpoint.pt"
+    if checkpoint_path.exists():
+        checkpoint = weights.load_checkpoint(checkpoint_path)
+        if checkpoint["config"] != dataclasses.asdict(config):
+            raise weights.WeightsError(f"{checkpoint_path}: a checkpoint of another config; use another --out")
+        detector.load_state_dict(checkpoint["model"])
+        optimizer.load_state_dict(checkpoint["optimizer"])
+        start = int(checkpoint["step"])
+        rng.bit_generator.state = _rng_state(checkpoint)
+        torch.set_rng_state(checkpoint["torch_rng"])
+    frames = torch.from_numpy(train_split.frames)
+    partners = _partners(train_split.episode)
+    writer = SummaryWriter(str(out / "tensorboard"))
+    sample = test_split.frames[np.linspace(0, len(test_split.frames) - 1, 8).astype(int)]
+    bar = tqdm(total=steps, initial=start, desc="detector train", unit="step", disable=not progress)
+    began = time.perf_counter()
+    for step in range(start, steps):
+        detector.train()
+        rows = rng.integers(len(frames), size=batch_size)
+        batch = frames[rows]
+        appearance = None
+        if config.conditional:
+            appearance = frames[[int(rng.choice(partners[r])) for r in rows]]
+        loss = ((detector.reconstruct(batch, appearance) - detector.target(batch)) ** 2).mean()
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+        bar.update()
+        if step % 50 == 0:
+            writer.add_scalar("train/reconstruction_loss", float(loss), step)
+            bar.set_postfix(loss=f"{float(loss):.5f}")
+        if (step + 1) % eval_every == 0 or step + 1 == steps:
+            _log_evaluation(detector, train_split, test_split, writer, step + 1, sample)
+            _save_checkpoint(checkpoint_path, detector, optimizer, step + 1, rng)
+    bar.close()
+    writer.close()
+    report = evaluate.evaluate(detector, train_split, test_split, seed=seed)
+    card = {
+        "training": {
+            "command": command,
+            "steps": steps,
+            "batch_size": batch_size,
+            "lr": lr,
+            "seed": seed,
+            "seconds": round(time.perf_counter() - began, 1),
+            "frames_per_second": round((steps - start) * batch_size / max(time.perf_counter() - began, 1e-9), 1),
+        },
+        "dataset": {"path": str(path), "name": path.stem, "sha256": schema.file_sha256(path)},
+        "quality": report,
+    }
+    weights.save(detector, out, card)
+    media.save_png(out / "overlays.png", overlay_grid(detector, sample))
+    return card
+
+
+def _rng_state(checkpoint: dict) -> dict:
+    state = checkpoint["numpy_rng"]
+    return {
+        "bit_generator": "PCG64",
+        "state": {"state": int(state[0]), "inc": int(state[1])},
+        "has_uint32": int(state[2]),
+        "uinteger": int(state[3]),
+    }
+
+
+def _save_checkpoint(path: Path, detector, optimizer, step: int, rng: np.random.Generator) -> None:
+    state = rng.bit_generator.state
+    numpy_rng = [state["state"]["state"], state["state"]["inc"], state["has_uint32"], state["uinteger"]]
+    checkpoint = {
+        "model": detector.state_dict(),
+        "optimizer": optimizer.state_dict(),
+        "step": step,
+        "config": dataclasses.asdict(detector.config),
+        "torch_rng": torch.get_rng_state(),
+        "numpy_rng": [int(v) for v in numpy_rng],
+    }
+    with atomic_path(path) as temporary:
+        torch.save(checkpoint, temporary)
+
+
+def _log_evaluation(detector, train_split, test_split, writer, step: int, sample: np.ndarray) -> None:
+    subset = np.linspace(0, len(train_split.frames) - 1, min(2000, len(train_split.frames))).astype(int)
+    learned_train, _ = evaluate.detect(detector, train_split.frames[subset])
+    learned_test, _ = evaluate.detect(detector, test_split.frames)
+    error = evaluate.regression_error(learned_train, train_split.true[subset], learned_test, test_split.true, 128)
+    writer.add_scalar("test/keypoint_error_pct_of_width", float(error.mean()), step)
+    writer.add_scalar("test/reconstruction_loss", evaluate.reconstruction_loss(detector, test_split), step)
+    writer.add_image("test/keypoints", overlay_grid(detector, sample), step, dataformats="HWC")

@@ -1,0 +1,21 @@
+import json
+
+from kpbench.detector import weights
+from kpbench.detector.model import DetectorConfig
+from kpbench.detector.train import train
+
+
+def test_a_short_run_lowers_the_loss_resumes_and_writes_a_card(small_dataset, tmp_path):
+    out = tmp_path / "run"
+    config = DetectorConfig(keypoints=6, conditional=True)
+    before = train(small_dataset, out, config, steps=1, batch_size=8, lr=1e-3, eval_every=1, progress=False)
+    first_loss = before["quality"]["heldout_reconstruction_loss"]
+    after = train(small_dataset, out, config, steps=60, batch_size=8, lr=1e-3, eval_every=30, progress=False)
+    assert after["quality"]["heldout_reconstruction_loss"] < first_loss
+    card = json.loads((out / weights.CONFIG).read_text())
+    assert card["dataset"]["name"] == "small" and len(card["dataset"]["sha256"]) == 64
+    assert set(card["quality"]["error_pct_of_width"]) == {"detector", "mean_pose", "random_init", "pca20"}
+    assert weights.load_checkpoint(out / "checkpoint.pt")["step"] == 60  # resumed from step 1
+    assert (out / "overlays.png").exists() and any((out / "tensorboard").iterdir())
+    detector, _ = weights.load(out)
+    assert detector.config == config
