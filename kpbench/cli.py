@@ -263,6 +263,14 @@ def _detector_eval(args: argparse.Namespace) -> None:
             temporary.write_text(json.dumps(report, indent=2))
 
 
+def _detector_video(args: argparse.Namespace) -> None:
+    from kpbench.detector import pictures, weights
+
+    detector, _ = weights.load(args.checkpoint)
+    pictures.episode_video(detector, args.task, args.out, steps=args.steps, seed=args.seed)
+    print(f"wrote {args.out}")
+
+
 def _add_detector_commands(commands) -> None:
     detector = commands.add_parser(
         "detector",
@@ -293,6 +301,17 @@ def _add_detector_commands(commands) -> None:
     p.add_argument("--dataset", required=True, help="catalogue name or .h5 file")
     p.add_argument("--json", metavar="FILE", help="also write the report as JSON")
     p.set_defaults(run=_detector_eval)
+    p = sub.add_parser(
+        "video",
+        help="an episode with the learned keypoints drawn on it",
+        description="Random actions in TASK, the detector's keypoints on every frame, as MP4.",
+    )
+    p.add_argument("checkpoint", help="a trained detector's folder or detector.safetensors")
+    p.add_argument("--task", required=True, help="task id whose frames to show, e.g. walker-pixels")
+    p.add_argument("--out", required=True, help="output FILE.mp4")
+    p.add_argument("--steps", type=int, default=200)
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(run=_detector_video)
 
 
 def build_parser() -> argparse.ArgumentParser:

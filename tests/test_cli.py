@@ -7,7 +7,7 @@ import pytest
 
 from kpbench import cli
 
-COMMANDS = ["list", "info", "render", "bench", "data", "detector", "detector train", "detector eval"]
+COMMANDS = ["list", "info", "render", "bench", "data", "detector", "detector train", "detector eval", "detector video"]
 
 
 def kpbench_cli(*args: str) -> subprocess.CompletedProcess:

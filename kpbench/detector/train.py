@@ -3,7 +3,9 @@
 Writes, in ``out``: ``checkpoint.pt`` (model, optimizer, step, RNG: resumable, read back with
 ``weights_only=True``), TensorBoard logs in ``tensorboard/`` (train and held-out reconstruction
 loss, the keypoint metric, overlay images), and at the end ``detector.safetensors`` with its
-``detector.json`` card (config, training command, dataset and its sha256, quality report).
+``detector.json`` card (config, training command, dataset and its sha256, quality report),
+``overlays.png`` (learned keypoints: colour = index, size = confidence) and ``reconstructions.png``
+(held-out frames beside their reconstructions).
 """
 
 from __future__ import annotations
@@ -18,11 +20,12 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from kpbench import media
 from kpbench.datasets import resolve, schema
 from kpbench.detector import evaluate, weights
 from kpbench.detector.model import DetectorConfig, KeypointDetector
+from kpbench.detector.pictures import overlay_grid, reconstruction_grid
 from kpbench.fileio import atomic_path
+from kpbench.media import save_png
 
 
 def _partners(episode: np.ndarray) -> list[np.ndarray]:
@@ -32,13 +35,6 @@ def _partners(episode: np.ndarray) -> list[np.ndarray]:
         by_episode.setdefault(int(e), []).append(i)
     groups = {e: np.array(rows) for e, rows in by_episode.items()}
     return [groups[int(e)] for e in episode]
-
-
-def overlay_grid(detector: KeypointDetector, frames: np.ndarray, columns: int = 4) -> np.ndarray:
-    """Frames with their learned keypoints (colour = index, size = confidence)."""
-    keypoints, confidence = evaluate.detect(detector, frames)
-    pixels = (keypoints + 1) / 2 * (frames.shape[2] - 1)
-    return media.grid([media.overlay_keypoints(f, p, 2, c) for f, p, c in zip(frames, pixels, confidence)], columns)
 
 
 def train(
@@ -116,7 +112,8 @@ def train(
         "quality": report,
     }
     weights.save(detector, out, card)
-    media.save_png(out / "overlays.png", overlay_grid(detector, sample))
+    save_png(out / "overlays.png", overlay_grid(detector, sample))
+    save_png(out / "reconstructions.png", reconstruction_grid(detector, sample))
     return card
 
 
@@ -153,3 +150,4 @@ def _log_evaluation(detector, train_split, test_split, writer, step: int, sample
     writer.add_scalar("test/keypoint_error_pct_of_width", float(error.mean()), step)
     writer.add_scalar("test/reconstruction_loss", evaluate.reconstruction_loss(detector, test_split), step)
     writer.add_image("test/keypoints", overlay_grid(detector, sample), step, dataformats="HWC")
+    writer.add_image("test/reconstructions", reconstruction_grid(detector, sample), step, dataformats="HWC")

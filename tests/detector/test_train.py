@@ -16,6 +16,18 @@ def test_a_short_run_lowers_the_loss_resumes_and_writes_a_card(small_dataset, tm
     assert card["dataset"]["name"] == "small" and len(card["dataset"]["sha256"]) == 64
     assert set(card["quality"]["error_pct_of_width"]) == {"detector", "mean_pose", "random_init", "pca20"}
     assert weights.load_checkpoint(out / "checkpoint.pt")["step"] == 60  # resumed from step 1
-    assert (out / "overlays.png").exists() and any((out / "tensorboard").iterdir())
+    assert (out / "overlays.png").exists() and (out / "reconstructions.png").exists()
+    assert any((out / "tensorboard").iterdir())
     detector, _ = weights.load(out)
     assert detector.config == config
+
+
+def test_episode_video(tmp_path):
+    import cv2
+
+    from kpbench.detector import pictures
+    from kpbench.detector.model import KeypointDetector
+
+    out = tmp_path / "episode.mp4"
+    pictures.episode_video(KeypointDetector(DetectorConfig()), "cheetah-pixels", out, steps=9)
+    assert int(cv2.VideoCapture(str(out)).get(cv2.CAP_PROP_FRAME_COUNT)) == 10
