@@ -90,8 +90,8 @@ def train(
         optimizer.step()
         bar.update()
         if step % 50 == 0:
-            writer.add_scalar("train/reconstruction_loss", float(loss), step)
-            bar.set_postfix(loss=f"{float(loss):.5f}")
+            writer.add_scalar("train/reconstruction_loss", loss.item(), step)
+            bar.set_postfix(loss=f"{loss.item():.5f}")
         if (step + 1) % eval_every == 0 or step + 1 == steps:
             _log_evaluation(detector, train_split, test_split, writer, step + 1, sample)
             _save_checkpoint(checkpoint_path, detector, optimizer, step + 1, rng)

@@ -10,7 +10,7 @@ def test_a_short_run_lowers_the_loss_resumes_and_writes_a_card(small_dataset, tm
     config = DetectorConfig(keypoints=6, conditional=True)
     before = train(small_dataset, out, config, steps=1, batch_size=8, lr=1e-3, eval_every=1, progress=False)
     first_loss = before["quality"]["heldout_reconstruction_loss"]
-    after = train(small_dataset, out, config, steps=60, batch_size=8, lr=1e-3, eval_every=30, progress=False)
+    after = train(small_dataset, out, config, steps=60, batch_size=8, lr=1e-3, eval_every=60, progress=False)
     assert after["quality"]["heldout_reconstruction_loss"] < first_loss
     card = json.loads((out / weights.CONFIG).read_text())
     assert card["dataset"]["name"] == "small" and len(card["dataset"]["sha256"]) == 64
