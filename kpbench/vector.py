@@ -1,5 +1,6 @@
-"""Vector envs. ``"sync"`` is Gymnasium's SyncVectorEnv; ``"async"`` is ``ProcessVectorEnv``, one
-worker process per env that exchanges everything through shared memory.
+"""Vector envs. ``"sync"`` is Gymnasium's SyncVectorEnv; ``"async"`` is ``ProcessVectorEnv``: the
+envs split into one group per core, the caller stepping the first group and worker processes the
+others, everything exchanged through shared memory.
 
 Why not Gymnasium's AsyncVectorEnv: it pickles every ``info`` through a pipe, merges infos key by
 key in Python, and leaves the calling process idle while every env waits on a process wake-up.
@@ -43,9 +44,10 @@ def _receive(pipe):
 def make_vec(task_id: str, num_envs: int, vectorization: str = "sync", **kwargs: Any) -> gym.vector.VectorEnv:
     """``num_envs`` copies of ``task_id``. ``reset(seed=s)`` seeds copy i with ``s + i``, so copy i
     starts exactly as ``make(task_id).reset(seed=s + i)`` does. Both kinds autoreset on the step
-    after an episode ends (Gymnasium's ``NEXT_STEP`` mode). ``"async"`` runs each copy in its own
-    process: use it for pixels, where rendering dominates; for joints and true-kp one process is
-    faster than paying inter-process latency on a 50-microsecond step."""
+    after an episode ends (Gymnasium's ``NEXT_STEP`` mode). ``"async"`` spreads the copies over one
+    process per core: use it for pixels, where rendering dominates, and for walker's heavier
+    physics; for cheetah's joints and true-kp one process is faster than paying inter-process
+    latency on a 50-microsecond step."""
     task = registry.spec(task_id)
     if vectorization not in VECTORIZATIONS:
         raise ValueError(f"vectorization {vectorization!r} is not one of {VECTORIZATIONS}")
