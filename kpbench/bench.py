@@ -39,7 +39,7 @@ class Row:
     vs_single: float = float("nan")  # async rows: speed-up over the same config in one process
 
 
-def _rates(loops: list[tuple[Callable[[int], None], int]], seconds: float, repeats: int = REPEATS) -> list[float]:
+def rates(loops: list[tuple[Callable[[int], None], int]], seconds: float, repeats: int = REPEATS) -> list[float]:
     """Env steps per second of each ``(step, steps_per_call)`` loop: the best of ``repeats``
     timings of ``seconds / repeats`` each, the loops taking turns so that all of them see the
     same moments of a noisy machine."""
@@ -136,7 +136,7 @@ def raw_dm_control(domain: str, seconds: float, render: bool) -> float:
     return float(result.stdout.strip().splitlines()[-1])
 
 
-def _single_loop(task_id: str):
+def single_loop(task_id: str):
     env = make(task_id)
     env.reset(seed=0)
     actions = _actions(1000)
@@ -149,7 +149,7 @@ def _single_loop(task_id: str):
     return env, (step, 1)
 
 
-def _async_loop(task_id: str, num_envs: int = 2):
+def async_loop(task_id: str, num_envs: int = 2):
     envs = make_vec(task_id, num_envs, "async")
     envs.reset(seed=0)
     actions = _actions(1000, num_envs)
@@ -180,9 +180,9 @@ def run(
     measure_raw()
     rows = []
     for domain, config in configs:
-        made = [_single_loop(f"{domain}-{config}")] + ([_async_loop(f"{domain}-{config}")] if vector else [])
-        rates = _rates([loop for _, loop in made], seconds)
-        for (env, _), rate, mode in zip(made, rates, ("single", "async x2")):
+        made = [single_loop(f"{domain}-{config}")] + ([async_loop(f"{domain}-{config}")] if vector else [])
+        measured = rates([loop for _, loop in made], seconds)
+        for (env, _), rate, mode in zip(made, measured, ("single", "async x2")):
             env.close()
             rows.append(Row(domain, config, mode, rate))
         progress.update()

@@ -70,6 +70,11 @@ class Robot:
         self._cam_xmat = data.cam_xmat[self.camera_id].reshape(3, 3)
 
     @property
+    def intrinsic(self) -> np.ndarray:
+        """The 3x3 camera-frame -> homogeneous-pixel matrix of the rendered frame."""
+        return self._intrinsic.copy()
+
+    @property
     def num_keypoints(self) -> int:
         return len(self.keypoint_names)
 

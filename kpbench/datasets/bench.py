@@ -21,8 +21,8 @@ def _env_rate(seconds: float = 2.0) -> float:
     """The async x2 pixels env that collection is bound by, on the same task."""
     from kpbench import bench
 
-    made = bench._async_loop("walker-pixels")
-    (rate,) = bench._rates([made[1]], seconds)
+    made = bench.async_loop("walker-pixels")
+    (rate,) = bench.rates([made[1]], seconds)
     made[0].close()
     return rate
 

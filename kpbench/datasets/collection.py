@@ -164,7 +164,7 @@ def _merge(plan: Plan, shard_paths: list[str], out: Path) -> None:
                     "domain": task.domain,
                     "background": task.background,
                     "render_settings": dataclasses.asdict(task.render),
-                    "camera_intrinsic": env.robot._intrinsic,
+                    "camera_intrinsic": env.robot.intrinsic,
                     "keypoint_names": list(env.robot.keypoint_names),
                     "sources": list(plan.sources),
                     "seed": plan.seed,
