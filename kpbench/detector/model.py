@@ -1,14 +1,18 @@
 """The unsupervised keypoint detector (after Jakab et al. 2018, as in the study's section 5.1).
 
-encoder: frame (B, 3, 128, 128) -> K heatmaps (B, K, 32, 32)
-spatial softmax: each heatmap -> a distribution over its 32x32 cells; keypoint k = its expected
-    (x, y), in [-1, 1] image coordinates; confidence k = the mass within one cell of its peak
+encoder: frame (B, 3, 128, 128) -> K heatmaps (B, K, 16, 16) (lean) or (B, K, 32, 32) (vgg)
+spatial softmax: each heatmap -> a distribution over its cells; keypoint k = its expected (x, y),
+    in [-1, 1] image coordinates; confidence k = the mass within one cell of its peak
 Gaussian maps: each keypoint redrawn as exp(-|p - u_k|^2 / 2 sigma^2) on a 32x32 grid
 decoder: Gaussian maps (+ appearance features of another frame, if conditional) -> frame
 
-The decoder works at 32x32 and reconstructs the frame at 64x64 (``RECONSTRUCTION``), compared with
-the frame averaged down to that size: a limb is still 3 pixels wide there, and a full-resolution
-decoder made training 3x slower.
+Both halves need to see a whole limb at once. A heatmap cell must tell the front foot from the
+back foot, which look alike up close, and the decoder must draw a walker's 0.5 m shin between two
+keypoints about 40 pixels apart. Hence dilated convolutions at 16x16 in both: the lean encoder
+sees 137 pixels around each cell (a 4-layer encoder that saw 21 stalled at the PCA control).
+The decoder reconstructs the frame at 64x64 (``RECONSTRUCTION``; a sub-pixel convolution from
+32x32), compared with the frame averaged down to that size: a limb is still 3 pixels wide there,
+and a full-resolution decoder made training 3x slower.
 """
 
 from __future__ import annotations
@@ -28,7 +32,7 @@ class DetectorConfig:
     keypoints: int = 10
     arch: str = "lean"
     conditional: bool = False
-    sigma: float = 0.08  # Gaussian width, in [-1, 1] image units (about 5 pixels at 128x128)
+    sigma: float = 0.12  # Gaussian width, in [-1, 1] image units (about 8 pixels at 128x128)
     decoder_channels: int = 32
 
     def __post_init__(self) -> None:
@@ -38,15 +42,17 @@ class DetectorConfig:
             raise ValueError("keypoints must be >= 1 and sigma > 0")
 
 
-def _conv(c_in: int, c_out: int, kernel: int = 3, stride: int = 1) -> list[nn.Module]:
-    return [nn.Conv2d(c_in, c_out, kernel, stride, kernel // 2), nn.ReLU(inplace=True)]
+def _conv(c_in: int, c_out: int, kernel: int = 3, stride: int = 1, dilation: int = 1) -> list[nn.Module]:
+    padding = dilation * (kernel // 2)
+    return [nn.Conv2d(c_in, c_out, kernel, stride, padding, dilation), nn.ReLU(inplace=True)]
 
 
 def _encoder(arch: str) -> tuple[nn.Sequential, int]:
-    """Frame -> features at 32x32; returns the module and its channel count."""
-    if arch == "lean":  # a stride-2 first layer keeps CPU inference above 1,000 frames/s
-        layers = _conv(3, 16, 5, 2) + _conv(16, 16) + _conv(16, 32, 3, 2) + _conv(32, 32)
-        return nn.Sequential(*layers), 32
+    """Frame -> heatmap features (16x16 lean, 32x32 vgg); returns the module and its channels."""
+    if arch == "lean":  # strided early layers keep CPU inference near 1,000 frames/s
+        layers = _conv(3, 16, 5, 2) + _conv(16, 32, 3, 2) + _conv(32, 32) + _conv(32, 64, 3, 2) + _conv(64, 64)
+        layers += _conv(64, 64, dilation=2) + _conv(64, 64, dilation=4)
+        return nn.Sequential(*layers), 64
     # VGG16-style: 3x3 convolutions in pairs, doubling channels after each 2x2 max-pool
     layers = _conv(3, 64) + _conv(64, 64) + [nn.MaxPool2d(2)]
     layers += _conv(64, 128) + _conv(128, 128) + [nn.MaxPool2d(2)]
@@ -77,6 +83,20 @@ def gaussian_maps(keypoints: torch.Tensor, sigma: float, size: int = HEATMAP) ->
     return torch.exp(-(dx + dy) / (2 * sigma**2))
 
 
+class _Decoder(nn.Module):
+    """Gaussian maps (+ appearance) at 32x32 -> frame at 64x64: a dilated 16x16 stage for reach,
+    the input maps again at 32x32 for precise positions, then a sub-pixel convolution."""
+
+    def __init__(self, c_in: int, c: int) -> None:
+        super().__init__()
+        self.reach = nn.Sequential(*_conv(c_in, c, 3, 2), *_conv(c, c, dilation=2), *_conv(c, c, dilation=4))
+        self.draw = nn.Sequential(*_conv(c + c_in, c), nn.Conv2d(c, 12, 3, 1, 1), nn.PixelShuffle(2))
+
+    def forward(self, maps: torch.Tensor) -> torch.Tensor:
+        reach = nn.functional.interpolate(self.reach(maps), scale_factor=2, mode="nearest")
+        return self.draw(torch.cat([reach, maps], dim=1))
+
+
 class KeypointDetector(nn.Module):
     """``forward(frames)`` -> keypoints (B, K, 2) in [-1, 1], confidence (B, K).
     ``reconstruct(frames, appearance_frames)`` -> the decoder's frames, for training."""
@@ -90,13 +110,7 @@ class KeypointDetector(nn.Module):
         appearance = c if config.conditional else 0
         if config.conditional:  # Jakab's appearance path: another frame of the same episode
             self.appearance = nn.Sequential(*(_conv(3, 16, 5, 2) + _conv(16, c, 3, 2) + _conv(c, c)))
-        self.decoder = nn.Sequential(
-            *_conv(config.keypoints + appearance, c),
-            *_conv(c, c),
-            nn.Upsample(scale_factor=2, mode="nearest"),
-            *_conv(c, c // 2),
-            nn.Conv2d(c // 2, 3, 3, 1, 1),
-        )
+        self.decoder = _Decoder(config.keypoints + appearance, c)
 
     @staticmethod
     def prepare(frames: torch.Tensor) -> torch.Tensor:

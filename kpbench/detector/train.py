@@ -11,6 +11,7 @@ loss, the keypoint metric, overlay images), and at the end ``detector.safetensor
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import time
 from pathlib import Path
@@ -45,6 +46,7 @@ def train(
     batch_size: int = 32,
     lr: float = 1e-4,
     seed: int = 0,
+    lr_schedule: str = "constant",
     eval_every: int = 1000,
     progress: bool = True,
     command: str = "",
@@ -53,6 +55,7 @@ def train(
     from torch.utils.tensorboard import SummaryWriter
 
     config = config or DetectorConfig()
+    learning_rate(lr, lr_schedule, 0, steps)  # an unknown schedule fails before any work
     out, path = Path(out), resolve(dataset)
     out.mkdir(parents=True, exist_ok=True)
     train_split, test_split = evaluate.Split.load(path, "train"), evaluate.Split.load(path, "test")
@@ -78,6 +81,8 @@ def train(
     bar = tqdm(total=steps, initial=start, desc="detector train", unit="step", disable=not progress)
     began = time.perf_counter()
     for step in range(start, steps):
+        for group in optimizer.param_groups:
+            group["lr"] = learning_rate(lr, lr_schedule, step, steps)
         detector.train()
         rows = rng.integers(len(frames), size=batch_size)
         batch = frames[rows]
@@ -104,6 +109,7 @@ def train(
             "steps": steps,
             "batch_size": batch_size,
             "lr": lr,
+            "lr_schedule": lr_schedule,
             "seed": seed,
             "seconds": round(time.perf_counter() - began, 1),
             "frames_per_second": round((steps - start) * batch_size / max(time.perf_counter() - began, 1e-9), 1),
@@ -115,6 +121,19 @@ def train(
     save_png(out / "overlays.png", overlay_grid(detector, sample))
     save_png(out / "reconstructions.png", reconstruction_grid(detector, sample))
     return card
+
+
+LR_SCHEDULES = ("constant", "cosine")
+
+
+def learning_rate(lr: float, schedule: str, step: int, steps: int) -> float:
+    """``constant``, or ``cosine``: from ``lr`` down to ``lr / 10`` at the last step. A function of
+    the step alone, so a resumed run continues the same schedule."""
+    if schedule == "constant":
+        return lr
+    if schedule == "cosine":
+        return lr / 10 + (lr - lr / 10) * 0.5 * (1 + math.cos(math.pi * step / max(steps - 1, 1)))
+    raise ValueError(f"lr schedule {schedule!r} is not one of {LR_SCHEDULES}")
 
 
 def _rng_state(checkpoint: dict) -> dict:

@@ -1,8 +1,21 @@
 import json
+import math
+
+import pytest
 
 from kpbench.detector import weights
 from kpbench.detector.model import DetectorConfig
-from kpbench.detector.train import train
+from kpbench.detector.train import learning_rate, train
+
+
+def test_learning_rate_schedules():
+    assert learning_rate(1e-3, "constant", 500, 1000) == 1e-3
+    assert math.isclose(learning_rate(1e-3, "cosine", 0, 1000), 1e-3)
+    assert math.isclose(learning_rate(1e-3, "cosine", 999, 1000), 1e-4)
+    middle = learning_rate(1e-3, "cosine", 500, 1000)
+    assert 1e-4 < middle < 1e-3 and math.isclose(middle, 5.5e-4, rel_tol=0.01)
+    with pytest.raises(ValueError, match="lr schedule 'linear' is not one of"):
+        learning_rate(1e-3, "linear", 0, 10)
 
 
 def test_a_short_run_lowers_the_loss_resumes_and_writes_a_card(small_dataset, tmp_path):
