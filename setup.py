@@ -18,9 +18,10 @@ setup(
     python_requires=">=3.10",
     # The repository keeps task definitions at top level (tasks/, like dm_control/suite); they are
     # installed as kpbench.tasks so that a generic top-level name never lands in site-packages.
-    packages=["kpbench", "kpbench.datasets", "kpbench.tasks"],
+    packages=["kpbench", "kpbench.datasets", "kpbench.detector", "kpbench.tasks"],
     package_dir={"kpbench": "kpbench", "kpbench.tasks": "tasks"},
-    package_data={"kpbench.datasets": ["catalogue.json"]},
+    # The shipped learned-kp detectors: weights (safetensors) and their model cards.
+    package_data={"kpbench.datasets": ["catalogue.json"], "kpbench.detector": ["shipped/*/detector.*"]},
     install_requires=[
         "dm-control>=1.0.20",
         "mujoco>=3.1",

@@ -10,6 +10,7 @@ learned from pixels? Tasks on dm_control's cheetah and walker, as Gymnasium envs
 from kpbench import glbackend  # noqa: F401  isort: skip
 
 from kpbench import errors
+from kpbench.detector import provider as _learned_keypoints  # noqa: F401  registers learned-kp
 from kpbench.env import KeypointEnv, make
 from kpbench.registry import TaskSpec, list_tasks, register_with_gymnasium, spec
 from kpbench.vector import make_vec

@@ -40,16 +40,18 @@ class Background:
     name: str
     skybox: bool  # draw the skybox
     floor: bool  # draw the floor geom
+    detector: str  # which shipped learned-kp detector sees this background: black or textured
     pool: TexturePool | None = None  # textures drawn per episode, if any
 
 
 BACKGROUNDS = {
     b.name: b
     for b in (
-        Background("black", skybox=False, floor=False),
-        Background("textured", skybox=True, floor=True, pool=TexturePool("train", seed=20261213, size=100)),
-        Background("textured-heldout", skybox=True, floor=True, pool=TexturePool("heldout", seed=7110, size=20)),
-        Background("default", skybox=True, floor=True),
+        Background("black", skybox=False, floor=False, detector="black"),
+        Background("textured", True, True, "textured", TexturePool("train", seed=20261213, size=100)),
+        # the generalization test: the textured detector on textures it never saw
+        Background("textured-heldout", True, True, "textured", TexturePool("heldout", seed=7110, size=20)),
+        Background("default", skybox=True, floor=True, detector="textured"),
     )
 }
 

@@ -59,26 +59,27 @@ def _render(args: argparse.Namespace) -> None:
         raise KpbenchError(f"--steps must be >= 0, got {args.steps}")
     env = kpbench.make(args.id)
     env.action_space.seed(args.seed)
-    _, info = env.reset(seed=args.seed)
+    observation, info = env.reset(seed=args.seed)
     video = out.suffix.lower() in VIDEO_SUFFIXES
 
-    def picture(info: dict) -> np.ndarray:
+    def picture(observation: np.ndarray, info: dict) -> np.ndarray:
         frame = env.render()
-        if args.overlay_keypoints:
-            return media.overlay_keypoints(frame, info["keypoints_2d"], scale=args.scale)
+        if args.overlay_keypoints:  # learned-kp ids show what the detector found, others the truth
+            points = env.observed_keypoints_2d(observation)
+            return media.overlay_keypoints(frame, info["keypoints_2d"] if points is None else points, args.scale)
         return media.upscale(frame, args.scale)
 
-    frames = [picture(info)] if video else []
+    frames = [picture(observation, info)] if video else []
     for _ in tqdm(range(args.steps), desc=f"render {env.task_spec.id}", unit="step", disable=args.steps < 50):
-        _, _, terminated, truncated, info = env.step(env.action_space.sample())
+        observation, _, terminated, truncated, info = env.step(env.action_space.sample())
         if video:
-            frames.append(picture(info))
+            frames.append(picture(observation, info))
         if terminated or truncated:
-            _, info = env.reset()
+            observation, info = env.reset()
     if video:
         media.save_mp4(out, frames, fps=env.metadata["render_fps"])
     else:
-        media.save_png(out, picture(info))
+        media.save_png(out, picture(observation, info))
     env.close()
     print(f"wrote {out} ({len(frames) if video else 1} frame{'s' if video else ''}, {env.task_spec.id})")
 
@@ -224,7 +225,8 @@ def _detector_train(args: argparse.Namespace) -> None:
     from kpbench.detector.train import train
 
     torch.set_num_threads(args.threads)
-    config = DetectorConfig(keypoints=args.keypoints, arch=args.arch, conditional=args.conditional)
+    sigma = {} if args.sigma is None else {"sigma": args.sigma}
+    config = DetectorConfig(keypoints=args.keypoints, arch=args.arch, conditional=args.conditional, **sigma)
     command = " ".join(["kpbench", "detector", "train", *sys.argv[3:]]) if len(sys.argv) > 3 else ""
     card = train(
         args.dataset,
@@ -234,6 +236,7 @@ def _detector_train(args: argparse.Namespace) -> None:
         args.batch_size,
         args.lr,
         args.seed,
+        args.lr_schedule,
         args.eval_every,
         command=command,
     )
@@ -247,7 +250,11 @@ def _detector_eval(args: argparse.Namespace) -> None:
 
     detector, _ = weights.load(args.checkpoint)
     path = resolve(args.dataset)
-    report = evaluate.evaluate(detector, evaluate.Split.load(path, "train"), evaluate.Split.load(path, "test"))
+    if args.test_dataset:
+        test = evaluate.Split.load(resolve(args.test_dataset), "all")
+    else:
+        test = evaluate.Split.load(path, "test")
+    report = evaluate.evaluate(detector, evaluate.Split.load(path, "train"), test)
     print(f"{'method':12} {'error % of width':>16}")
     for name, value in report["error_pct_of_width"].items():
         print(f"{name:12} {value:16.2f}")
@@ -261,6 +268,16 @@ def _detector_eval(args: argparse.Namespace) -> None:
 
         with atomic_path(args.json) as temporary:
             temporary.write_text(json.dumps(report, indent=2))
+
+
+def _detector_bench(args: argparse.Namespace) -> None:
+    from kpbench.detector import bench
+
+    rows = bench.run(args.domains, args.seconds, args.envs)
+    print(bench.table(rows))
+    if args.json:
+        bench.write_json(rows, args.json, args.seconds)
+        print(f"wrote {args.json}")
 
 
 def _detector_video(args: argparse.Namespace) -> None:
@@ -287,6 +304,10 @@ def _add_detector_commands(commands) -> None:
     p.add_argument("--steps", type=int, default=5000, help="Adam steps (default 5000)")
     p.add_argument("--batch-size", type=int, default=32)
     p.add_argument("--lr", type=float, default=1e-4, help="Adam learning rate (default 1e-4, the study's)")
+    p.add_argument(
+        "--lr-schedule", default="constant", choices=["constant", "cosine"], help="cosine: lr down to lr/10 at the end"
+    )
+    p.add_argument("--sigma", type=float, help="Gaussian width, in [-1, 1] image units (default 0.12)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--eval-every", type=int, default=1000, help="steps between evaluations and checkpoints")
     p.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
@@ -299,6 +320,11 @@ def _add_detector_commands(commands) -> None:
     )
     p.add_argument("checkpoint", help="a trained detector's folder or detector.safetensors")
     p.add_argument("--dataset", required=True, help="catalogue name or .h5 file")
+    p.add_argument(
+        "--test-dataset",
+        help="score on all of this file instead of --dataset's test split (e.g. frames on held-out textures); "
+        "the regressor is still fitted on --dataset's train split",
+    )
     p.add_argument("--json", metavar="FILE", help="also write the report as JSON")
     p.set_defaults(run=_detector_eval)
     p = sub.add_parser(
@@ -312,6 +338,17 @@ def _add_detector_commands(commands) -> None:
     p.add_argument("--steps", type=int, default=200)
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(run=_detector_video)
+    p = sub.add_parser(
+        "bench",
+        help="detector and learned-kp env speed",
+        description="Inference and training frames/s of each encoder, and learned-kp env steps/s beside "
+        "the pixels env (single, async x2, async xN), measured in the same run.",
+    )
+    p.add_argument("--domains", nargs="+", default=list(DOMAINS), choices=list(DOMAINS))
+    p.add_argument("--seconds", type=float, default=2.0, help="timing per configuration (default 2)")
+    p.add_argument("--envs", type=int, default=8, help="envs of the larger async vector env (default 8)")
+    p.add_argument("--json", metavar="FILE", help="also write the results as JSON")
+    p.set_defaults(run=_detector_bench)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -340,7 +377,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output FILE.png or FILE.mp4")
     p.add_argument("--steps", type=int, default=100, help="env steps to run (default 100)")
     p.add_argument("--seed", type=int, default=0, help="seed of the episode and the actions (default 0)")
-    p.add_argument("--overlay-keypoints", action="store_true", help="draw the keypoints, one colour each")
+    p.add_argument(
+        "--overlay-keypoints",
+        action="store_true",
+        help="draw the keypoints, one colour each (on learned-kp ids: the detector's)",
+    )
     p.add_argument("--scale", type=int, default=4, help="upscale factor of the saved frames (default 4)")
     p.set_defaults(run=_render)
 

@@ -19,7 +19,7 @@ from kpbench.rendering import Renderer
 from kpbench.robot import Robot, add_keypoint_sites
 from kpbench.tasks import DOMAINS
 
-ENV_KWARGS = ("render_mode",)
+ENV_KWARGS = ("render_mode", "detector")
 RESET_OPTIONS = ("texture",)
 
 
@@ -43,12 +43,20 @@ class KeypointEnv(gym.Env):
     keypoints in the rendered frame, ``keypoints_3d`` (K, 3) the same points in the camera frame,
     ``state`` (dm_control's physics state) and ``texture`` (the background texture id), which
     together restore the frame with ``restore``.
+
+    ``detector``: for learned-kp tasks, a trained detector's folder to use instead of the shipped
+    one; ``task_spec.detector`` then holds its weights' sha256, so results name what they used.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
 
-    def __init__(self, task_id: str | registry.TaskSpec, render_mode: str | None = "rgb_array") -> None:
+    def __init__(
+        self, task_id: str | registry.TaskSpec, render_mode: str | None = "rgb_array", detector: str | None = None
+    ) -> None:
         self.task_spec = task_id if isinstance(task_id, registry.TaskSpec) else registry.spec(task_id)
+        provider = PROVIDERS[self.task_spec.observation]
+        if detector is not None:
+            self.task_spec = provider.with_detector(self.task_spec, str(detector))
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode {render_mode!r} is not supported: use 'rgb_array' (or None)")
         self.render_mode = render_mode
@@ -71,7 +79,7 @@ class KeypointEnv(gym.Env):
         self.metadata = {**self.metadata, "render_fps": round(1 / domain.CONTROL_TIMESTEP)}
 
         self.robot = Robot(domain, self._model, self._data, task.render.width, task.render.height)
-        self._provider = PROVIDERS[task.observation](self.robot)
+        self._provider = provider(self.robot, self.task_spec, detector)
         self.observation_space = self._provider.space
         self.action_space = spaces.Box(-1.0, 1.0, (self._model.nu,), np.float32)
         self._action_shape = self.action_space.shape
@@ -87,35 +95,12 @@ class KeypointEnv(gym.Env):
     # -- Gymnasium API -------------------------------------------------------------------------
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        super().reset(seed=seed)
-        options = dict(options or {})
-        unknown = sorted(set(options) - set(RESET_OPTIONS))
-        if unknown:
-            raise ValueError(f"unknown reset option(s) {unknown}; accepted: {list(RESET_OPTIONS)}")
-        self._random.seed(int(self.np_random.integers(2**31)))
-        if self._painter is not None:
-            index = options.get("texture")
-            self._paint(int(self.np_random.integers(self._painter.pool_size)) if index is None else index)
-        with self.physics.reset_context():
-            self._task.initialize_episode(self.physics)
-        self._steps = 0
-        return self._observe()
+        view, info = self.reset_view(seed=seed, options=options)
+        return self._provider.observe(view), info
 
     def step(self, action):
-        if self._steps is None or self._steps >= self._episode_steps:
-            raise RuntimeError(f"{self.task_spec.id}: call reset() before step() (the episode is over or not begun)")
-        action = self._check_action(action)
-        self._task.before_step(action, self.physics)
-        self.physics.step(self._substeps)
-        self._task.after_step(self.physics)
-        reward = float(self._task.get_reward(self.physics))
-        self._steps += 1
-        terminated = self._task.get_termination(self.physics) is not None
-        truncated = not terminated and self._steps >= self._episode_steps
-        if terminated:
-            self._steps = self._episode_steps
-        observation, info = self._observe()
-        return observation, reward, terminated, truncated, info
+        view, reward, terminated, truncated, info = self.step_view(action)
+        return self._provider.observe(view), reward, terminated, truncated, info
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
@@ -128,6 +113,48 @@ class KeypointEnv(gym.Env):
         self._renderer.close()
 
     # -- kpbench API ---------------------------------------------------------------------------
+
+    def reset_view(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[StepView, dict]:
+        """``reset`` without the observation: the ``StepView`` it would be made from. Vector envs
+        gather these from several envs and make all observations in one ``observe_batch`` call."""
+        super().reset(seed=seed)
+        options = dict(options or {})
+        unknown = sorted(set(options) - set(RESET_OPTIONS))
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {unknown}; accepted: {list(RESET_OPTIONS)}")
+        self._random.seed(int(self.np_random.integers(2**31)))
+        if self._painter is not None:
+            index = options.get("texture")
+            self._paint(int(self.np_random.integers(self._painter.pool_size)) if index is None else index)
+        with self.physics.reset_context():
+            self._task.initialize_episode(self.physics)
+        self._steps = 0
+        return self._view()
+
+    def step_view(self, action) -> tuple[StepView, float, bool, bool, dict]:
+        """``step`` without the observation (see ``reset_view``)."""
+        if self._steps is None or self._steps >= self._episode_steps:
+            raise RuntimeError(f"{self.task_spec.id}: call reset() before step() (the episode is over or not begun)")
+        action = self._check_action(action)
+        self._task.before_step(action, self.physics)
+        self.physics.step(self._substeps)
+        self._task.after_step(self.physics)
+        reward = float(self._task.get_reward(self.physics))
+        self._steps += 1
+        terminated = self._task.get_termination(self.physics) is not None
+        truncated = not terminated and self._steps >= self._episode_steps
+        if terminated:
+            self._steps = self._episode_steps
+        view, info = self._view()
+        return view, reward, terminated, truncated, info
+
+    def observe_batch(self, views: list[StepView]) -> np.ndarray:
+        """Observations of views from this env or its copies, in one call (one detector batch)."""
+        return self._provider.observe_batch(views)
+
+    def observed_keypoints_2d(self, observation: np.ndarray) -> np.ndarray | None:
+        """The (K, 2) pixel keypoints an observation of this task holds (learned-kp), else None."""
+        return self._provider.keypoints_2d(observation)
 
     def restore(self, state: np.ndarray, texture: str | None = None) -> np.ndarray:
         """Puts the physics back into ``info["state"]`` (and its background texture) and returns
@@ -191,12 +218,11 @@ class KeypointEnv(gym.Env):
             "texture": self._texture,
         }
 
-    def _observe(self) -> tuple[np.ndarray, dict[str, Any]]:
+    def _view(self) -> tuple[StepView, dict[str, Any]]:
         state = self.robot.state()
         keypoints_camera = self.robot.keypoints_camera()
         self._frame = self._render_frame() if self._provider.needs_frame else None
-        observation = self._provider.observe(StepView(state, keypoints_camera, self._frame))
-        return observation, self._info(state, keypoints_camera)
+        return StepView(state, keypoints_camera, self._frame), self._info(state, keypoints_camera)
 
 
 def make(task_id: str, **kwargs: Any) -> KeypointEnv:

@@ -7,12 +7,15 @@ from __future__ import annotations
 import abc
 import dataclasses
 from collections.abc import Sequence
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 from gymnasium import spaces
 
 from kpbench.robot import Robot
+
+if TYPE_CHECKING:
+    from kpbench.registry import TaskSpec
 
 
 @dataclasses.dataclass(slots=True)
@@ -26,13 +29,19 @@ class StepView:
 
 
 class ObservationProvider(abc.ABC):
-    """Turns a ``StepView`` into an observation."""
+    """Turns a ``StepView`` into an observation.
+
+    A provider that reads the frame through a network sets ``needs_detector``: its tasks' specs
+    then pin the weights (``TaskSpec.detector``), and ``make(..., detector=PATH)`` swaps them.
+    """
 
     name: ClassVar[str]
     needs_frame: ClassVar[bool] = False
+    needs_detector: ClassVar[bool] = False
 
-    def __init__(self, robot: Robot) -> None:
+    def __init__(self, robot: Robot, task: TaskSpec, detector: str | None = None) -> None:
         self.robot = robot
+        self.task = task
         self.space = self.make_space()
 
     @abc.abstractmethod
@@ -44,6 +53,15 @@ class ObservationProvider(abc.ABC):
     def observe_batch(self, views: Sequence[StepView]) -> np.ndarray:
         """One observation per env; providers with a network override this to batch the call."""
         return np.stack([self.observe(view) for view in views])
+
+    def keypoints_2d(self, observation: np.ndarray) -> np.ndarray | None:
+        """The (K, 2) pixel keypoints that ``observation`` holds, if it holds image keypoints."""
+        return None
+
+    @classmethod
+    def with_detector(cls, task: TaskSpec, detector: str) -> TaskSpec:
+        """``task`` with its pinned detector replaced by the weights at ``detector``."""
+        raise ValueError(f"{task.id}: only tasks whose observation comes from a detector take detector=")
 
 
 def _vector_space(dims: int) -> spaces.Box:

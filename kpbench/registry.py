@@ -49,9 +49,15 @@ class TaskSpec:
         return {"id": self.id, **dataclasses.asdict(self)}
 
 
-# Version history. Each entry: the version number and what it fixes for every task.
+# Version history. Each entry: the version number and what it fixes for every task, including
+# the sha256 of each shipped learned-kp detector ("{domain}-{Background.detector}").
 VERSIONS = {
-    0: dict(episode_steps=1000, render=RenderSettings(), textured_skybox_face=TEXTURED_SKYBOX_FACE),
+    0: dict(
+        episode_steps=1000,
+        render=RenderSettings(),
+        textured_skybox_face=TEXTURED_SKYBOX_FACE,
+        detectors={},
+    ),
 }
 
 _ID = re.compile(r"^(?P<base>.+?)(?:-v(?P<version>\d+))?$")
@@ -60,10 +66,14 @@ _ID = re.compile(r"^(?P<base>.+?)(?:-v(?P<version>\d+))?$")
 def _declare() -> dict[str, TaskSpec]:
     specs = {}
     for version, settings in VERSIONS.items():
+        settings = dict(settings)
+        pins = settings.pop("detectors")
         for domain in DOMAINS:
-            for observation in PROVIDERS:
+            for observation, provider in PROVIDERS.items():
                 for background in BACKGROUNDS:
-                    spec = TaskSpec(domain, observation, background, version, **settings)
+                    detector = pins.get(f"{domain}-{BACKGROUNDS[background].detector}")
+                    detector = detector if provider.needs_detector else None
+                    spec = TaskSpec(domain, observation, background, version, detector=detector, **settings)
                     specs[spec.id] = spec
     return specs
 

@@ -15,6 +15,7 @@ import ctypes
 import functools
 import multiprocessing as mp
 import os
+import sys
 import time
 from typing import Any
 
@@ -105,26 +106,36 @@ class _Group:
         return info["texture"]
 
     def step(self) -> list[str]:
-        textures = []
-        for slot, (index, env) in enumerate(zip(self.indices, self.envs)):
+        outcomes = []
+        for slot, env in enumerate(self.envs):
             if self.autoreset[slot]:  # NEXT_STEP: the step after an episode's end resets it
-                observation, info = env.reset()
-                textures.append(self._publish(index, observation, info, 0.0, False, False))
+                view, info = env.reset_view()
+                outcomes.append((view, info, 0.0, False, False))
                 self.autoreset[slot] = False
             else:
-                observation, reward, terminated, truncated, info = env.step(self.arrays["actions"][index])
-                textures.append(self._publish(index, observation, info, reward, terminated, truncated))
+                view, reward, terminated, truncated, info = env.step_view(self.arrays["actions"][self.indices[slot]])
+                outcomes.append((view, info, reward, terminated, truncated))
                 self.autoreset[slot] = terminated or truncated
-        return textures
+        return self._publish_all(outcomes)
 
     def reset(self, arguments: list[tuple[int | None, dict | None]]) -> list[str]:
-        textures = []
+        outcomes = []
         for slot, (index, env) in enumerate(zip(self.indices, self.envs)):
             seed, options = arguments[index]
-            observation, info = env.reset(seed=seed, options=options)
-            textures.append(self._publish(index, observation, info, 0.0, False, False))
+            view, info = env.reset_view(seed=seed, options=options)
+            outcomes.append((view, info, 0.0, False, False))
             self.autoreset[slot] = False
-        return textures
+        return self._publish_all(outcomes)
+
+    def _publish_all(self, outcomes: list[tuple]) -> list[str]:
+        """Observations of the whole group in one provider call (one detector batch), then out."""
+        observations = self.envs[0].observe_batch([view for view, *_ in outcomes])
+        return [
+            self._publish(index, observation, info, reward, terminated, truncated)
+            for index, observation, (_, info, reward, terminated, truncated) in zip(
+                self.indices, observations, outcomes
+            )
+        ]
 
     def call(self, name: str, args: tuple, kwargs: dict) -> list:
         results = []
@@ -138,6 +149,14 @@ class _Group:
             env.close()
 
 
+def _one_thread_per_worker() -> None:
+    """A worker is one core's share of the envs; a detector's intra-op threads in it would only
+    contend with the other processes."""
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        torch.set_num_threads(1)
+
+
 def _worker(task_id: str, kwargs: dict, indices: list[int], buffers: _Buffers, pipe) -> None:
     group = None
     while True:
@@ -145,6 +164,7 @@ def _worker(task_id: str, kwargs: dict, indices: list[int], buffers: _Buffers, p
         try:
             if command == "make":
                 group = _Group(task_id, kwargs, indices, buffers)
+                _one_thread_per_worker()
                 reply = None
             elif command == "close":
                 if group is not None:

@@ -3,11 +3,24 @@ import subprocess
 import sys
 
 import cv2
+import numpy as np
 import pytest
 
-from kpbench import cli
+import kpbench
+from kpbench import cli, media
 
-COMMANDS = ["list", "info", "render", "bench", "data", "detector", "detector train", "detector eval", "detector video"]
+COMMANDS = [
+    "list",
+    "info",
+    "render",
+    "bench",
+    "data",
+    "detector",
+    "detector train",
+    "detector eval",
+    "detector video",
+    "detector bench",
+]
 
 
 def kpbench_cli(*args: str) -> subprocess.CompletedProcess:
@@ -25,9 +38,10 @@ def test_help_on_every_command(command, capsys):
 def test_list_shows_every_task(capsys):
     assert cli.main(["list", "--json"]) == 0
     rows = json.loads(capsys.readouterr().out)
-    assert len(rows) == 24
+    assert len(rows) == 32
     shapes = {row["id"]: tuple(row["shape"]) for row in rows}
     assert shapes["walker-true-kp-v0"] == (33,) and shapes["cheetah-pixels-textured-v0"] == (128, 128, 3)
+    assert shapes["walker-learned-kp-textured-heldout-v0"] == (29,)
 
 
 def test_info_prints_the_versioned_spec(capsys):
@@ -35,6 +49,22 @@ def test_info_prints_the_versioned_spec(capsys):
     info = json.loads(capsys.readouterr().out)
     assert info["id"] == "cheetah-true-kp-textured-v0" and info["version"] == 0
     assert info["render"]["camera"] == "side" and len(info["keypoints"]) == 9
+
+
+def test_render_overlays_the_detectors_keypoints_on_learned_kp_ids(tmp_path):
+    png = tmp_path / "learned.png"
+    assert cli.main(["render", "cheetah-learned-kp", "--out", str(png), "--steps", "3", "--overlay-keypoints"]) == 0
+    env = kpbench.make("cheetah-learned-kp")
+    env.action_space.seed(0)
+    observation, info = env.reset(seed=0)
+    for _ in range(3):
+        observation, *_, info = env.step(env.action_space.sample())
+    learned = media.overlay_keypoints(env.render(), env.observed_keypoints_2d(observation), 4)
+    true = media.overlay_keypoints(env.render(), info["keypoints_2d"], 4)
+    env.close()
+    drawn = cv2.cvtColor(cv2.imread(str(png)), cv2.COLOR_BGR2RGB)
+    np.testing.assert_array_equal(drawn, learned)
+    assert not np.array_equal(drawn, true)
 
 
 def test_render_png_and_mp4(tmp_path):

@@ -16,6 +16,8 @@ DIMS = {
     ("walker", "true-kp"): (33,),
     ("cheetah", "pixels"): (128, 128, 3),
     ("walker", "pixels"): (128, 128, 3),
+    ("cheetah", "learned-kp"): (29,),
+    ("walker", "learned-kp"): (29,),
 }
 
 

@@ -23,6 +23,8 @@ def test_wheel_installs_and_makes_a_task_outside_the_checkout(tmp_path):
     (wheel,) = wheels.glob("kpbench-*.whl")
     names = zipfile.ZipFile(wheel).namelist()
     assert "kpbench/tasks/cheetah.py" in names and "kpbench/tasks/walker.py" in names
+    for shipped in ("cheetah-black", "cheetah-textured", "walker-black", "walker-textured"):
+        assert f"kpbench/detector/shipped/{shipped}/detector.safetensors" in names
 
     fresh = tmp_path / "venv"
     venv.create(fresh, with_pip=True)
@@ -39,7 +41,8 @@ def test_wheel_installs_and_makes_a_task_outside_the_checkout(tmp_path):
         [
             python,
             "-c",
-            "import kpbench; env = kpbench.make('walker-true-kp'); print(kpbench.__file__, env.reset(seed=0)[0].shape)",
+            "import kpbench; env = kpbench.make('walker-true-kp'); print(kpbench.__file__, env.reset(seed=0)[0].shape);"
+            "env = kpbench.make('cheetah-learned-kp-textured'); print(env.reset(seed=0)[0].shape)",
         ],
         cwd=outside,
         capture_output=True,
@@ -47,4 +50,4 @@ def test_wheel_installs_and_makes_a_task_outside_the_checkout(tmp_path):
         timeout=120,
     )
     assert result.returncode == 0, result.stderr
-    assert str(fresh) in result.stdout and "(33,)" in result.stdout
+    assert str(fresh) in result.stdout and "(33,)" in result.stdout and "(29,)" in result.stdout

@@ -9,8 +9,9 @@ from kpbench.errors import UnknownTaskError
 
 def test_matrix_is_generated_from_declarations():
     ids = kpbench.list_tasks()
-    assert len(ids) == len(set(ids)) == 2 * 3 * 4
+    assert len(ids) == len(set(ids)) == 2 * 4 * 4
     assert "walker-true-kp-v0" in ids and "cheetah-pixels-textured-heldout-v0" in ids
+    assert "walker-learned-kp-textured-heldout-v0" in ids
 
 
 @pytest.mark.parametrize(

@@ -1,0 +1,117 @@
+"""``kpbench detector bench``: detector inference and training frames/s by encoder and batch, and
+learned-kp env steps/s beside the pixels env it is built on, measured in the same run."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import platform
+import time
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from kpbench import bench
+from kpbench.detector.model import ARCHS, DetectorConfig, KeypointDetector
+from kpbench.fileio import atomic_path
+
+INFERENCE_BATCHES = (1, 8, 64)
+
+
+@dataclasses.dataclass
+class Row:
+    measure: str
+    config: str
+    value: float
+    unit: str
+    vs_pixels: float = float("nan")  # learned-kp rows: the rate over the pixels env's, same mode
+
+
+def _frames_per_second(work, frames_per_call: int, seconds: float) -> float:
+    work()  # warm-up: first calls allocate
+    best = 0.0
+    for _ in range(bench.REPEATS):
+        count, start = 0, time.perf_counter()
+        while (elapsed := time.perf_counter() - start) < seconds / bench.REPEATS:
+            work()
+            count += frames_per_call
+        best = max(best, count / elapsed)
+    return best
+
+
+def _arch_rows(arch: str, frames: torch.Tensor, seconds: float) -> list[Row]:
+    detector = KeypointDetector(DetectorConfig(arch=arch)).eval()
+    rows = []
+    for batch in INFERENCE_BATCHES:
+
+        def infer(batch=batch):
+            with torch.inference_mode():
+                detector(frames[:batch])
+
+        rows.append(Row("inference", f"{arch}, batch {batch}", _frames_per_second(infer, batch, seconds), "frames/s"))
+    detector.train()
+    optimizer = torch.optim.Adam(detector.parameters(), lr=1e-4)
+
+    def train_step():
+        batch = frames[:32]
+        loss = ((detector.reconstruct(batch) - detector.target(batch)) ** 2).mean()
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+
+    rows.append(Row("training", f"{arch}, batch 32", _frames_per_second(train_step, 32, seconds), "frames/s"))
+    return rows
+
+
+def detector_rows(seconds: float) -> list[Row]:
+    """Inference frames/s per encoder and batch size; training frames/s at batch 32."""
+    frames = torch.randint(0, 255, (max(INFERENCE_BATCHES), 128, 128, 3), dtype=torch.uint8)
+    return [row for arch in ARCHS for row in _arch_rows(arch, frames, seconds)]
+
+
+def env_rows(domains: list[str], seconds: float, num_envs: int) -> list[Row]:
+    """learned-kp and pixels, single env and async vector envs (2 and ``num_envs``), taking turns."""
+    rows = []
+    for domain in domains:
+        for mode, envs in (("single", 1), ("async x2", 2), (f"async x{num_envs}", num_envs)):
+            made = []
+            for observation in ("pixels", "learned-kp"):
+                task = f"{domain}-{observation}"
+                made.append(bench.single_loop(task) if envs == 1 else bench.async_loop(task, envs))
+            pixels, learned = bench.rates([loop for _, loop in made], seconds)
+            for env, _ in made:
+                env.close()
+            rows.append(Row("env", f"{domain}-pixels, {mode}", pixels, "steps/s"))
+            rows.append(Row("env", f"{domain}-learned-kp, {mode}", learned, "steps/s", learned / pixels))
+    return rows
+
+
+def run(domains: list[str], seconds: float, num_envs: int = 8) -> list[Row]:
+    with tqdm(total=2, desc="detector bench", unit="part") as progress:
+        rows = detector_rows(seconds)
+        progress.update()
+        rows += env_rows(domains, seconds, num_envs)
+        progress.update()
+    return rows
+
+
+def table(rows: list[Row]) -> str:
+    lines = [f"{'measure':10} {'config':34} {'value':>10} {'unit':9} {'vs pixels':>9}", "-" * 76]
+    for r in rows:
+        ratio = f" {r.vs_pixels:9.2f}" if np.isfinite(r.vs_pixels) else ""
+        lines.append(f"{r.measure:10} {r.config:34} {r.value:10.0f} {r.unit:9}{ratio}")
+    return "\n".join(lines)
+
+
+def write_json(rows: list[Row], path: str, seconds: float) -> None:
+    report = {
+        "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "python": platform.python_version()},
+        "torch_threads": torch.get_num_threads(),
+        "seconds_per_config": seconds,
+        "repeats": bench.REPEATS,
+        "rows": [dataclasses.asdict(r) for r in rows],
+    }
+    with atomic_path(path) as temporary:
+        temporary.write_text(json.dumps(report, indent=2))

@@ -1,0 +1,108 @@
+"""The learned-kp observation: shipped weights pinned by the task version, a user's own detector,
+batched detection in vector envs."""
+
+import shutil
+
+import numpy as np
+import pytest
+import torch
+
+import kpbench
+from kpbench import registry
+from kpbench.detector import provider, weights
+from kpbench.detector.model import DetectorConfig, KeypointDetector
+
+from conftest import random_actions
+
+SHIPPED = ["cheetah-black", "cheetah-textured", "walker-black", "walker-textured"]
+
+
+@pytest.fixture(scope="module")
+def own_detector(tmp_path_factory):
+    torch.manual_seed(5)
+    folder = tmp_path_factory.mktemp("detector")
+    weights.save(KeypointDetector(DetectorConfig(keypoints=10)), folder)
+    return folder
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_weights_are_the_ones_the_current_version_pins(name):
+    folder = provider.SHIPPED / name
+    pins = registry.VERSIONS[max(registry.VERSIONS)]["detectors"]
+    assert provider.weights_sha256(folder) == pins[name]
+    assert (folder / provider.WEIGHTS_FILE).stat().st_size <= 2_000_000
+    _, card = weights.load(folder)
+    assert card["dataset"]["sha256"] and card["training"]["command"].startswith("kpbench detector train")
+    assert set(card["quality"]["error_pct_of_width"]) == {"detector", "mean_pose", "random_init", "pca20"}
+
+
+def test_every_learned_kp_spec_pins_the_detector_of_its_background():
+    for task_id in kpbench.list_tasks():
+        task = kpbench.spec(task_id)
+        if task.observation == "learned-kp":
+            family = "black" if task.background == "black" else "textured"
+            assert task.detector == provider.weights_sha256(provider.SHIPPED / f"{task.domain}-{family}")
+        else:
+            assert task.detector is None
+
+
+def test_observation_is_the_detectors_keypoints_then_joint_velocities(make_env):
+    env = make_env("walker-learned-kp")
+    joints = make_env("walker-joints")
+    observation, _ = env.reset(seed=4)
+    joint_observation, _ = joints.reset(seed=4)
+    assert observation.shape == (29,) and env.observation_space.contains(observation)
+    detector, _ = weights.load(provider.shipped_detector("walker", "black"))
+    with torch.no_grad():
+        keypoints, _ = detector(torch.from_numpy(env.render()[None]))
+    np.testing.assert_allclose(observation[:20], keypoints.numpy().ravel(), atol=1e-6)
+    np.testing.assert_allclose(observation[20:], joint_observation[8:], rtol=1e-6)
+    pixels = env.observed_keypoints_2d(observation)
+    assert pixels.shape == (10, 2) and ((pixels >= 0) & (pixels <= 127)).all()
+    assert joints.observed_keypoints_2d(joint_observation) is None
+
+
+def test_own_detector_changes_the_spec_and_the_observation(make_env, own_detector):
+    env = make_env("cheetah-learned-kp", detector=str(own_detector))
+    shipped_sha = kpbench.spec("cheetah-learned-kp").detector
+    assert env.task_spec.detector == provider.weights_sha256(own_detector) != shipped_sha
+    assert env.task_spec.id == "cheetah-learned-kp-v0"
+    shipped = make_env("cheetah-learned-kp")
+    a, _ = env.reset(seed=0)
+    b, _ = shipped.reset(seed=0)
+    assert not np.allclose(a[:20], b[:20]) and np.allclose(a[20:], b[20:])
+
+
+def test_a_detector_for_a_task_without_one_is_refused(own_detector):
+    with pytest.raises(ValueError, match="only tasks whose observation comes from a detector"):
+        kpbench.make("walker-joints", detector=str(own_detector))
+
+
+def test_weights_that_differ_from_the_pin_are_refused(monkeypatch, tmp_path):
+    shutil.copytree(provider.SHIPPED / "walker-black", tmp_path / "walker-black")
+    path = tmp_path / "walker-black" / provider.WEIGHTS_FILE
+    data = bytearray(path.read_bytes())
+    data[-1] ^= 1  # one flipped bit in the last weight
+    path.write_bytes(bytes(data))
+    monkeypatch.setattr(provider, "SHIPPED", tmp_path)
+    with pytest.raises(weights.WeightsError, match=r"are not the .* that walker-learned-kp-v0 pins"):
+        kpbench.make("walker-learned-kp")
+    with pytest.raises(kpbench.errors.KpbenchError, match="no detector weights"):
+        kpbench.make("walker-learned-kp", detector=str(tmp_path / "nowhere"))
+
+
+def test_async_vector_env_batches_detection_and_matches_single_envs(make_env):
+    envs = kpbench.make_vec("cheetah-learned-kp", 4, "async")
+    try:
+        observations, _ = envs.reset(seed=10)
+        actions = random_actions(5, seed=2)
+        for action in actions:
+            observations, *_ = envs.step(np.tile(action, (4, 1)))
+    finally:
+        envs.close()
+    for i in range(4):
+        env = make_env("cheetah-learned-kp")
+        observation, _ = env.reset(seed=10 + i)
+        for action in actions:
+            observation, *_ = env.step(action)
+        np.testing.assert_allclose(observations[i], observation, atol=1e-5)
