@@ -18,7 +18,7 @@ setup(
     python_requires=">=3.10",
     # The repository keeps task definitions at top level (tasks/, like dm_control/suite); they are
     # installed as kpbench.tasks so that a generic top-level name never lands in site-packages.
-    packages=["kpbench", "kpbench.datasets", "kpbench.detector", "kpbench.tasks"],
+    packages=["kpbench", "kpbench.datasets", "kpbench.detector", "kpbench.rl", "kpbench.tasks"],
     package_dir={"kpbench": "kpbench", "kpbench.tasks": "tasks"},
     # The shipped learned-kp detectors: weights (safetensors) and their model cards.
     package_data={"kpbench.datasets": ["catalogue.json"], "kpbench.detector": ["shipped/*/detector.*"]},

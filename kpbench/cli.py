@@ -237,6 +237,7 @@ def _detector_train(args: argparse.Namespace) -> None:
         args.lr,
         args.seed,
         args.lr_schedule,
+        args.equivariance,
         args.eval_every,
         command=command,
     )
@@ -260,7 +261,8 @@ def _detector_eval(args: argparse.Namespace) -> None:
         print(f"{name:12} {value:16.2f}")
     jitter = report["jitter"]
     print(
-        f"jitter: {jitter['still_px']:.2f} px still, {jitter['moving_px']:.2f} px moving; "
+        f"jitter: {jitter['still_px']:.2f} px when still (true {jitter['still_true_px']:.2f}), "
+        f"{jitter['moving_px']:.2f} px when moving (true {jitter['moving_true_px']:.2f}); "
         f"held-out reconstruction loss {report['heldout_reconstruction_loss']:.5f}"
     )
     if args.json:
@@ -308,6 +310,12 @@ def _add_detector_commands(commands) -> None:
         "--lr-schedule", default="constant", choices=["constant", "cosine"], help="cosine: lr down to lr/10 at the end"
     )
     p.add_argument("--sigma", type=float, help="Gaussian width, in [-1, 1] image units (default 0.12)")
+    p.add_argument(
+        "--equivariance",
+        type=float,
+        default=0.0,
+        help="weight of the rotation-equivariance loss (default 0: reconstruction alone)",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--eval-every", type=int, default=1000, help="steps between evaluations and checkpoints")
     p.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")

@@ -56,7 +56,9 @@ VERSIONS = {
         episode_steps=1000,
         render=RenderSettings(),
         textured_skybox_face=TEXTURED_SKYBOX_FACE,
-        detectors={},
+        detectors={
+            "cheetah-black": "911bb6a98dc1d3165881e184920c50633518f6bc20e69af1c344358bdeab429b",
+        },
     ),
 }
 

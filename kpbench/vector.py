@@ -28,6 +28,7 @@ from kpbench import errors, registry
 from kpbench.env import make
 
 VECTORIZATIONS = ("sync", "async")
+AUTORESET_MODES = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
 START_METHOD = "forkserver"  # workers inherit no GL, thread or torch state from the caller
 _KEYS = ("keypoints_2d", "keypoints_3d", "state")
 # Replies and the next command usually follow within a fraction of a millisecond; waking a process
@@ -42,10 +43,18 @@ def _receive(pipe):
     return pipe.recv()
 
 
-def make_vec(task_id: str, num_envs: int, vectorization: str = "sync", **kwargs: Any) -> gym.vector.VectorEnv:
+def make_vec(
+    task_id: str,
+    num_envs: int,
+    vectorization: str = "sync",
+    autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
+    **kwargs: Any,
+) -> gym.vector.VectorEnv:
     """``num_envs`` copies of ``task_id``. ``reset(seed=s)`` seeds copy i with ``s + i``, so copy i
     starts exactly as ``make(task_id).reset(seed=s + i)`` does. Both kinds autoreset on the step
-    after an episode ends (Gymnasium's ``NEXT_STEP`` mode). ``"async"`` spreads the copies over one
+    after an episode ends (Gymnasium's ``NEXT_STEP`` mode), or with ``autoreset_mode="same_step"``
+    within the step that ends it, the last observation then in ``infos["final_obs"]`` (what
+    rsl-rl and most PPO code expect). ``"async"`` spreads the copies over one
     process per core: use it for pixels, where rendering dominates, and for walker's heavier
     physics; for cheetah's joints and true-kp one process is faster than paying inter-process
     latency on a 50-microsecond step."""
@@ -54,11 +63,23 @@ def make_vec(task_id: str, num_envs: int, vectorization: str = "sync", **kwargs:
         raise ValueError(f"vectorization {vectorization!r} is not one of {VECTORIZATIONS}")
     if not isinstance(num_envs, int) or num_envs < 1:
         raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+    autoreset_mode = _autoreset_mode(autoreset_mode)
     if vectorization == "sync":
-        envs = gym.vector.SyncVectorEnv([functools.partial(make, task.id, **kwargs) for _ in range(num_envs)])
-        envs.metadata["autoreset_mode"] = AutoresetMode.NEXT_STEP
+        envs = gym.vector.SyncVectorEnv(
+            [functools.partial(make, task.id, **kwargs) for _ in range(num_envs)], autoreset_mode=autoreset_mode
+        )
+        envs.metadata["autoreset_mode"] = autoreset_mode
         return envs
-    return ProcessVectorEnv(task.id, num_envs, **kwargs)
+    return ProcessVectorEnv(task.id, num_envs, autoreset_mode=autoreset_mode, **kwargs)
+
+
+def _autoreset_mode(mode: str | AutoresetMode) -> AutoresetMode:
+    """``"next_step"``, ``"same_step"`` or the Gymnasium enum members themselves."""
+    if isinstance(mode, AutoresetMode) and mode in AUTORESET_MODES.values():
+        return mode
+    if isinstance(mode, str) and mode.lower() in AUTORESET_MODES:
+        return AUTORESET_MODES[mode.lower()]
+    raise ValueError(f"autoreset_mode {mode!r} is not one of {list(AUTORESET_MODES)}")
 
 
 class _Buffers:
@@ -89,11 +110,12 @@ class _Buffers:
 class _Group:
     """Some of the envs, stepped one after another by one process, writing into the buffers."""
 
-    def __init__(self, task_id: str, kwargs: dict, indices: list[int], buffers: _Buffers) -> None:
+    def __init__(self, task_id: str, kwargs: dict, indices: list[int], buffers: _Buffers, same_step: bool) -> None:
         self.indices = indices
         self.arrays = buffers.arrays
         self.envs = [make(task_id, **kwargs) for _ in indices]
         self.autoreset = [False] * len(indices)
+        self.same_step = same_step
 
     def _publish(self, index: int, observation, info: dict, reward: float, terminated: bool, truncated: bool) -> str:
         arrays = self.arrays
@@ -106,17 +128,21 @@ class _Group:
         return info["texture"]
 
     def step(self) -> list[str]:
-        outcomes = []
+        outcomes, finals = [], []
         for slot, env in enumerate(self.envs):
             if self.autoreset[slot]:  # NEXT_STEP: the step after an episode's end resets it
                 view, info = env.reset_view()
                 outcomes.append((view, info, 0.0, False, False))
                 self.autoreset[slot] = False
+                continue
+            view, reward, terminated, truncated, info = env.step_view(self.arrays["actions"][self.indices[slot]])
+            if (terminated or truncated) and self.same_step:  # SAME_STEP: reset now, keep the last view
+                finals.append((slot, view))
+                view, info = env.reset_view()
             else:
-                view, reward, terminated, truncated, info = env.step_view(self.arrays["actions"][self.indices[slot]])
-                outcomes.append((view, info, reward, terminated, truncated))
                 self.autoreset[slot] = terminated or truncated
-        return self._publish_all(outcomes)
+            outcomes.append((view, info, reward, terminated, truncated))
+        return self._publish_all(outcomes, finals)
 
     def reset(self, arguments: list[tuple[int | None, dict | None]]) -> list[str]:
         outcomes = []
@@ -127,9 +153,12 @@ class _Group:
             self.autoreset[slot] = False
         return self._publish_all(outcomes)
 
-    def _publish_all(self, outcomes: list[tuple]) -> list[str]:
-        """Observations of the whole group in one provider call (one detector batch), then out."""
-        observations = self.envs[0].observe_batch([view for view, *_ in outcomes])
+    def _publish_all(self, outcomes: list[tuple], finals: list[tuple[int, Any]] = ()) -> list[str]:
+        """Observations of the whole group in one provider call (one detector batch), then out;
+        ``finals``: (slot, view) of episodes that ended and were reset within this step."""
+        observations = self.envs[0].observe_batch([view for view, *_ in outcomes] + [view for _, view in finals])
+        for (slot, _), observation in zip(finals, observations[len(outcomes) :]):
+            self.arrays["final_observations"][self.indices[slot]] = observation
         return [
             self._publish(index, observation, info, reward, terminated, truncated)
             for index, observation, (_, info, reward, terminated, truncated) in zip(
@@ -157,13 +186,13 @@ def _one_thread_per_worker() -> None:
         torch.set_num_threads(1)
 
 
-def _worker(task_id: str, kwargs: dict, indices: list[int], buffers: _Buffers, pipe) -> None:
+def _worker(task_id: str, kwargs: dict, indices: list[int], buffers: _Buffers, same_step: bool, pipe) -> None:
     group = None
     while True:
         command, argument = _receive(pipe)
         try:
             if command == "make":
-                group = _Group(task_id, kwargs, indices, buffers)
+                group = _Group(task_id, kwargs, indices, buffers, same_step)
                 _one_thread_per_worker()
                 reply = None
             elif command == "close":
@@ -186,7 +215,14 @@ class ProcessVectorEnv(gym.vector.VectorEnv):
     step's critical path, which on this 2-core VM is worth about 25% for pixels.
     """
 
-    def __init__(self, task_id: str, num_envs: int, processes: int | None = None, **kwargs: Any) -> None:
+    def __init__(
+        self,
+        task_id: str,
+        num_envs: int,
+        processes: int | None = None,
+        autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
+        **kwargs: Any,
+    ) -> None:
         probe = make(task_id, **kwargs)  # spaces and buffer sizes
         self.task_spec = probe.task_spec
         self.num_envs = num_envs
@@ -194,7 +230,9 @@ class ProcessVectorEnv(gym.vector.VectorEnv):
         self.single_action_space = probe.action_space
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
-        self.metadata = {**probe.metadata, "autoreset_mode": AutoresetMode.NEXT_STEP}
+        self.autoreset_mode = _autoreset_mode(autoreset_mode)
+        same_step = self.autoreset_mode == AutoresetMode.SAME_STEP
+        self.metadata = {**probe.metadata, "autoreset_mode": self.autoreset_mode}
         self.render_mode = probe.render_mode
         _, info = probe.reset(seed=0)
         probe.close()
@@ -203,6 +241,7 @@ class ProcessVectorEnv(gym.vector.VectorEnv):
         shapes = {
             "actions": ((n, *self.single_action_space.shape), np.float32),
             "observations": ((n, *obs.shape), obs.dtype),
+            "final_observations": ((n, *obs.shape), obs.dtype),
             "rewards": ((n,), np.float64),
             "terminated": ((n,), np.bool_),
             "truncated": ((n,), np.bool_),
@@ -220,7 +259,7 @@ class ProcessVectorEnv(gym.vector.VectorEnv):
             parent, child = context.Pipe()
             process = context.Process(
                 target=_worker,
-                args=(self.task_spec.id, kwargs, indices, self._buffers, child),
+                args=(self.task_spec.id, kwargs, indices, self._buffers, same_step, child),
                 daemon=True,
                 name=f"kpbench-{self.task_spec.id}-{indices[0]}",
             )
@@ -230,7 +269,7 @@ class ProcessVectorEnv(gym.vector.VectorEnv):
             self._processes.append(process)
         for pipe in self._pipes:
             pipe.send(("make", None))
-        self._local = _Group(self.task_spec.id, kwargs, groups[0], self._buffers)
+        self._local = _Group(self.task_spec.id, kwargs, groups[0], self._buffers, same_step)
         self._gather()
 
     # -- VectorEnv API -------------------------------------------------------------------------
@@ -321,4 +360,7 @@ class ProcessVectorEnv(gym.vector.VectorEnv):
         for key in _KEYS:
             infos[key], infos[f"_{key}"] = a[key].copy(), mask
         infos["texture"], infos["_texture"] = self._textures.copy(), mask
-        return a["observations"].copy(), a["rewards"].copy(), a["terminated"].copy(), a["truncated"].copy(), infos
+        terminated, truncated = a["terminated"].copy(), a["truncated"].copy()
+        if self.autoreset_mode == AutoresetMode.SAME_STEP and (ended := terminated | truncated).any():
+            infos["final_obs"], infos["_final_obs"] = a["final_observations"].copy(), ended
+        return a["observations"].copy(), a["rewards"].copy(), terminated, truncated, infos

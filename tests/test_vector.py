@@ -67,6 +67,35 @@ def test_autoreset_on_the_step_after_truncation(vectorization, vector, make_env)
     np.testing.assert_array_equal(observations[0], single.reset()[0])
 
 
+@pytest.mark.parametrize("vectorization", ["sync", "async"])
+def test_same_step_autoreset_returns_the_reset_observation_and_keeps_the_final_one(vectorization, make_env):
+    envs = kpbench.make_vec("cheetah-learned-kp", 2, vectorization, autoreset_mode="same_step")
+    try:
+        assert envs.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
+        envs.reset(seed=0)
+        actions = random_actions(1000)
+        for step, action in enumerate(actions):
+            observations, _, terminated, truncated, infos = envs.step(np.stack([action, action]))
+            assert truncated.all() == (step == 999) and not terminated.any()
+            assert ("final_obs" in infos) == (step == 999)
+        next_observations, *_ = envs.step(np.stack([actions[0], actions[0]]))
+    finally:
+        envs.close()
+    single = make_env("cheetah-learned-kp")
+    single.reset(seed=0)
+    for action in actions:
+        last, *_ = single.step(action)
+    np.testing.assert_allclose(np.stack(infos["final_obs"])[0], last, atol=1e-5)
+    np.testing.assert_allclose(observations[0], single.reset()[0], atol=1e-5)  # the reset observation
+    # and the step after it is a real step, not NEXT_STEP's reset
+    np.testing.assert_allclose(next_observations[0], single.step(actions[0])[0], atol=1e-5)
+
+
+def test_make_vec_refuses_an_unknown_autoreset_mode():
+    with pytest.raises(ValueError, match="autoreset_mode 'disabled' is not one of"):
+        kpbench.make_vec("walker-joints", 2, autoreset_mode="disabled")
+
+
 def test_async_refuses_bad_actions_and_reports_worker_errors(vector):
     envs = vector("walker-joints", 2, "async")
     envs.reset(seed=0)

@@ -21,7 +21,9 @@ from kpbench.datasets.reader import KeypointFrames
 from kpbench.detector.model import DetectorConfig, KeypointDetector
 
 PCA_COMPONENTS = 20
-STILL_PIXELS, MOVING_PIXELS = 0.25, 2.0  # mean true-keypoint motion per frame, in pixels
+# Still and moving frames are the lowest and highest quarters of true motion: a robot's typical
+# motion per frame differs tenfold between domains (cheetah 0.25 px, walker 1.6 px, median).
+STILL_QUANTILE, MOVING_QUANTILE = 0.25, 0.75
 
 
 @dataclasses.dataclass
@@ -70,18 +72,24 @@ def pca_codes(train: np.ndarray, test: np.ndarray, components: int = PCA_COMPONE
 
 
 def jitter(keypoints: np.ndarray, split: Split, width: int) -> dict[str, float]:
-    """Mean frame-to-frame motion of the learned keypoints (pixels) when the robot is still and
-    when it moves, over consecutive frames of the same rollout."""
+    """Mean frame-to-frame motion of the learned keypoints (pixels) over consecutive frames of the
+    same rollout, when the robot is still (lowest quarter of true motion) and when it moves (top
+    quarter), beside the true keypoints' motion in the same frames."""
     pixels = (keypoints + 1) / 2 * (width - 1)
     follows = split.temporal[1:] & (split.episode[1:] == split.episode[:-1]) & (split.step[1:] == split.step[:-1] + 1)
     learned = np.linalg.norm(np.diff(pixels, axis=0), axis=-1).mean(axis=-1)[follows]
     true = np.linalg.norm(np.diff(split.true, axis=0), axis=-1).mean(axis=-1)[follows]
-    still, moving = true < STILL_PIXELS, true > MOVING_PIXELS
+    if not follows.any():
+        nan = float("nan")
+        return {"still_px": nan, "still_true_px": nan, "moving_px": nan, "moving_true_px": nan, "pairs": 0}
+    still = true <= np.quantile(true, STILL_QUANTILE)
+    moving = true >= np.quantile(true, MOVING_QUANTILE)
     return {
-        "still_px": float(learned[still].mean()) if still.any() else float("nan"),
-        "moving_px": float(learned[moving].mean()) if moving.any() else float("nan"),
-        "still_pairs": int(still.sum()),
-        "moving_pairs": int(moving.sum()),
+        "still_px": float(learned[still].mean()),
+        "still_true_px": float(true[still].mean()),
+        "moving_px": float(learned[moving].mean()),
+        "moving_true_px": float(true[moving].mean()),
+        "pairs": int(follows.sum()),
     }
 
 

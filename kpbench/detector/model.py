@@ -130,6 +130,10 @@ class KeypointDetector(nn.Module):
 
     def reconstruct(self, frames: torch.Tensor, appearance_frames: torch.Tensor | None = None) -> torch.Tensor:
         keypoints, _ = self(frames)
+        return self.decode(keypoints, appearance_frames)
+
+    def decode(self, keypoints: torch.Tensor, appearance_frames: torch.Tensor | None = None) -> torch.Tensor:
+        """Keypoints (B, K, 2) (+ appearance frames) -> the reconstructed frames at 64x64."""
         maps = gaussian_maps(keypoints, self.config.sigma)
         if self.config.conditional:
             if appearance_frames is None:

@@ -47,11 +47,18 @@ def train(
     lr: float = 1e-4,
     seed: int = 0,
     lr_schedule: str = "constant",
+    equivariance: float = 0.0,
     eval_every: int = 1000,
     progress: bool = True,
     command: str = "",
 ) -> dict[str, Any]:
-    """Trains (or resumes) a detector in ``out``; returns its card."""
+    """Trains (or resumes) a detector in ``out``; returns its card.
+
+    ``equivariance`` > 0 adds that weight times the squared distance between the keypoints of each
+    frame rotated by a random angle and the rotated keypoints of the frame (Thewlis et al. 2017).
+    Reconstruction alone lets a keypoint mean "the lowest limb end in the image": on a walker that
+    falls and tumbles, its keypoints then swap body parts whenever the body turns over.
+    """
     from torch.utils.tensorboard import SummaryWriter
 
     config = config or DetectorConfig()
@@ -89,7 +96,10 @@ def train(
         appearance = None
         if config.conditional:
             appearance = frames[[int(rng.choice(partners[r])) for r in rows]]
-        loss = ((detector.reconstruct(batch, appearance) - detector.target(batch)) ** 2).mean()
+        keypoints, _ = detector(batch)
+        loss = ((detector.decode(keypoints, appearance) - detector.target(batch)) ** 2).mean()
+        if equivariance > 0:
+            loss = loss + equivariance * equivariance_loss(detector, batch, keypoints)
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
@@ -110,6 +120,7 @@ def train(
             "batch_size": batch_size,
             "lr": lr,
             "lr_schedule": lr_schedule,
+            "equivariance": equivariance,
             "seed": seed,
             "seconds": round(time.perf_counter() - began, 1),
             "frames_per_second": round((steps - start) * batch_size / max(time.perf_counter() - began, 1e-9), 1),
@@ -121,6 +132,26 @@ def train(
     save_png(out / "overlays.png", overlay_grid(detector, sample))
     save_png(out / "reconstructions.png", reconstruction_grid(detector, sample))
     return card
+
+
+def rotate(images: torch.Tensor, angles: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Float images (B, 3, H, W) rotated about their centres by ``angles`` (B,) radians, and the
+    (B, 2, 2) matrices that map a keypoint of an image to where it lands in the rotated one."""
+    cos, sin, zero = torch.cos(angles), torch.sin(angles), torch.zeros_like(angles)
+    # affine_grid samples the source at A p for each output location p: a point q goes to A^-1 q
+    sample = torch.stack([torch.stack([cos, -sin, zero], -1), torch.stack([sin, cos, zero], -1)], 1)
+    grid = torch.nn.functional.affine_grid(sample, list(images.shape), align_corners=True)
+    rotated = torch.nn.functional.grid_sample(images, grid, align_corners=True)
+    return rotated, torch.linalg.inv(sample[:, :, :2])
+
+
+def equivariance_loss(detector: KeypointDetector, frames: torch.Tensor, keypoints: torch.Tensor) -> torch.Tensor:
+    """Mean squared distance between the keypoints of randomly rotated frames and the rotated
+    keypoints of the frames (``keypoints``, already detected on ``frames``)."""
+    angles = (torch.rand(len(frames)) * 2 - 1) * math.pi
+    rotated, moves = rotate(detector.prepare(frames), angles)
+    found, _ = detector(rotated)
+    return ((found - torch.einsum("bij,bkj->bki", moves, keypoints)) ** 2).sum(dim=-1).mean()
 
 
 LR_SCHEDULES = ("constant", "cosine")

@@ -28,5 +28,7 @@ def test_a_constant_detector_scores_as_the_mean_pose(small_dataset):
     assert abs(errors["detector"] - errors["mean_pose"]) < 1e-6
     assert errors["pca20"] < errors["mean_pose"]  # the frames do carry the pose
     assert len(report["per_keypoint_pct"]["detector"]) == 8
-    assert report["jitter"]["moving_pairs"] > 0 and report["jitter"]["moving_px"] == 0  # constant: never moves
+    jitter = report["jitter"]
+    assert jitter["pairs"] > 0 and jitter["moving_px"] == 0 < jitter["moving_true_px"]  # constant: never moves
+    assert jitter["still_true_px"] <= jitter["moving_true_px"]
     assert report["heldout_reconstruction_loss"] > 0

@@ -44,3 +44,18 @@ def test_episode_video(tmp_path):
     out = tmp_path / "episode.mp4"
     pictures.episode_video(KeypointDetector(DetectorConfig()), "cheetah-pixels", out, steps=9)
     assert int(cv2.VideoCapture(str(out)).get(cv2.CAP_PROP_FRAME_COUNT)) == 10
+
+
+def test_rotate_moves_a_point_where_its_matrix_says():
+    import torch
+
+    from kpbench.detector.train import rotate
+
+    image = torch.zeros(1, 3, 65, 65)
+    image[0, :, 16, 48] = 1.0  # row 16, column 48: (x, y) = (0.5, -0.5) in [-1, 1] units
+    rotated, moves = rotate(image, torch.tensor([math.pi / 2]))
+    row, column = divmod(int(rotated[0, 0].argmax()), 65)
+    found = torch.tensor([column / 32 - 1, row / 32 - 1])
+    expected = moves[0] @ torch.tensor([0.5, -0.5])
+    torch.testing.assert_close(found, expected, atol=1e-5, rtol=0)
+    assert not torch.allclose(expected, torch.tensor([0.5, -0.5]))
