@@ -58,6 +58,9 @@ VERSIONS = {
         textured_skybox_face=TEXTURED_SKYBOX_FACE,
         detectors={
             "cheetah-black": "911bb6a98dc1d3165881e184920c50633518f6bc20e69af1c344358bdeab429b",
+            "walker-black": "65409c1fcb1899935c5e11b25c13a69c45561a2f71eb9198a56b5e749d59459e",
+            "cheetah-textured": "1ec8873bced0e963ceb67de13f4d587279848a557f659c4a0fb5eb04c157d32e",
+            "walker-textured": "319d0a7219e945d8213fe6b3380f894909753660c3b0a84a0522d6c8feb3cefa",
         },
     ),
 }

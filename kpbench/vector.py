@@ -11,6 +11,7 @@ caller steps its own share of the envs, and only a short message crosses each pi
 from __future__ import annotations
 
 import builtins
+import contextlib
 import ctypes
 import functools
 import multiprocessing as mp
@@ -186,6 +187,22 @@ def _one_thread_per_worker() -> None:
         torch.set_num_threads(1)
 
 
+@contextlib.contextmanager
+def _one_thread_while_workers_run():
+    """The caller's share of a step is one core's too: its torch threads (a detector's) would
+    spin on the core a worker is using. Restored at once, so the caller's own torch work (a PPO
+    update) keeps its threads."""
+    torch = sys.modules.get("torch")
+    threads = torch.get_num_threads() if torch is not None else 1
+    if threads > 1:
+        torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        if threads > 1:
+            torch.set_num_threads(threads)
+
+
 def _worker(task_id: str, kwargs: dict, indices: list[int], buffers: _Buffers, same_step: bool, pipe) -> None:
     group = None
     while True:
@@ -324,7 +341,8 @@ class ProcessVectorEnv(gym.vector.VectorEnv):
         for pipe in self._pipes:
             pipe.send((command, arguments))
         try:
-            local = getattr(self._local, command)(*arguments)
+            with _one_thread_while_workers_run():
+                local = getattr(self._local, command)(*arguments)
         except Exception:
             self._gather(raise_errors=False)  # keep every pipe in step before raising
             raise
