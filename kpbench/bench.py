@@ -211,9 +211,14 @@ def table(rows: list[Row]) -> str:
     return "\n".join(lines)
 
 
+def machine() -> dict:
+    """What a timing was measured on, for benchmark JSON files."""
+    return {"platform": platform.platform(), "cpus": os.cpu_count(), "python": platform.python_version()}
+
+
 def write_json(rows: list[Row], path: str, seconds: float, steal: float) -> None:
     report = {
-        "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "python": platform.python_version()},
+        "machine": machine(),
         "seconds_per_config": seconds,
         "repeats": REPEATS,
         "cpu_steal_fraction": steal,

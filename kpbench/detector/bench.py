@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
-import platform
 import time
 
 import numpy as np
@@ -107,7 +105,7 @@ def table(rows: list[Row]) -> str:
 
 def write_json(rows: list[Row], path: str, seconds: float) -> None:
     report = {
-        "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "python": platform.python_version()},
+        "machine": bench.machine(),
         "torch_threads": torch.get_num_threads(),
         "seconds_per_config": seconds,
         "repeats": bench.REPEATS,
