@@ -216,14 +216,19 @@ def machine() -> dict:
     return {"platform": platform.platform(), "cpus": os.cpu_count(), "python": platform.python_version()}
 
 
-def write_json(rows: list[Row], path: str, seconds: float, steal: float) -> None:
-    report = {
-        "machine": machine(),
-        "seconds_per_config": seconds,
-        "repeats": REPEATS,
-        "cpu_steal_fraction": steal,
-        "mujoco_gl": os.environ.get("MUJOCO_GL"),
-        "rows": [dataclasses.asdict(r) for r in rows],
-    }
+def write_report(path: str, rows: list[dict], **settings) -> None:
+    """A benchmark's JSON file: the machine, the settings it ran with, then its rows."""
+    report = {"machine": machine(), **settings, "rows": rows}
     with atomic_path(path) as temporary:
         temporary.write_text(json.dumps(report, indent=2))
+
+
+def write_json(rows: list[Row], path: str, seconds: float, steal: float) -> None:
+    write_report(
+        path,
+        [dataclasses.asdict(r) for r in rows],
+        seconds_per_config=seconds,
+        repeats=REPEATS,
+        cpu_steal_fraction=steal,
+        mujoco_gl=os.environ.get("MUJOCO_GL"),
+    )

@@ -19,7 +19,7 @@ from kpbench.rendering import Renderer
 from kpbench.robot import Robot, add_keypoint_sites
 from kpbench.tasks import DOMAINS
 
-ENV_KWARGS = ("render_mode", "detector")
+ENV_KWARGS = ("render_mode", "detector", "include_confidence")
 RESET_OPTIONS = ("texture",)
 
 
@@ -46,17 +46,24 @@ class KeypointEnv(gym.Env):
 
     ``detector``: for learned-kp tasks, a trained detector's folder to use instead of the shipped
     one; ``task_spec.detector`` then holds its weights' sha256, so results name what they used.
+    ``include_confidence``: for learned-kp tasks, append the K keypoint confidences in [0, 1].
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
 
     def __init__(
-        self, task_id: str | registry.TaskSpec, render_mode: str | None = "rgb_array", detector: str | None = None
+        self,
+        task_id: str | registry.TaskSpec,
+        render_mode: str | None = "rgb_array",
+        detector: str | None = None,
+        include_confidence: bool = False,
     ) -> None:
         self.task_spec = task_id if isinstance(task_id, registry.TaskSpec) else registry.spec(task_id)
         provider = PROVIDERS[self.task_spec.observation]
         if detector is not None:
             self.task_spec = provider.with_detector(self.task_spec, str(detector))
+        if include_confidence:
+            self.task_spec = provider.with_confidence(self.task_spec)
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode {render_mode!r} is not supported: use 'rgb_array' (or None)")
         self.render_mode = render_mode

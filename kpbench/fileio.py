@@ -64,3 +64,14 @@ def remove_stale_temporaries(final: str | os.PathLike) -> list[Path]:
                 candidate.unlink(missing_ok=True)
                 removed.append(candidate)
     return removed
+
+
+def load_torch_state(path: str | os.PathLike, error: type[Exception]) -> dict:
+    """A torch file of tensors and plain data, read with ``weights_only=True``: a file holding code
+    (any pickle beyond tensors, numbers, strings, lists and dicts) is refused with ``error``."""
+    import torch
+
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as problem:  # torch raises UnpicklingError, RuntimeError or EOFError
+        raise error(f"{path}: refused or unreadable checkpoint ({str(problem).splitlines()[0]})") from None

@@ -63,6 +63,11 @@ class ObservationProvider(abc.ABC):
         """``task`` with its pinned detector replaced by the weights at ``detector``."""
         raise ValueError(f"{task.id}: only tasks whose observation comes from a detector take detector=")
 
+    @classmethod
+    def with_confidence(cls, task: TaskSpec) -> TaskSpec:
+        """``task`` with the detector's keypoint confidences appended to the observation."""
+        raise ValueError(f"{task.id}: only tasks whose observation comes from a detector take include_confidence=")
+
 
 def _vector_space(dims: int) -> spaces.Box:
     return spaces.Box(-np.inf, np.inf, (dims,), np.float32)

@@ -33,6 +33,7 @@ class TaskSpec:
     render: RenderSettings
     textured_skybox_face: int
     detector: str | None = None  # sha256 of the learned-kp detector's weights
+    include_confidence: bool = False  # learned-kp: the K confidences follow the velocities
 
     @property
     def id(self) -> str:

@@ -4,7 +4,6 @@ learned-kp env steps/s beside the pixels env it is built on, measured in the sam
 from __future__ import annotations
 
 import dataclasses
-import json
 import time
 
 import numpy as np
@@ -12,8 +11,8 @@ import torch
 from tqdm import tqdm
 
 from kpbench import bench
+from kpbench.detector.inference import OnnxDetector
 from kpbench.detector.model import ARCHS, DetectorConfig, KeypointDetector
-from kpbench.fileio import atomic_path
 
 INFERENCE_BATCHES = (1, 8, 64)
 
@@ -49,6 +48,12 @@ def _arch_rows(arch: str, frames: torch.Tensor, seconds: float) -> list[Row]:
                 detector(frames[:batch])
 
         rows.append(Row("inference", f"{arch}, batch {batch}", _frames_per_second(infer, batch, seconds), "frames/s"))
+    if arch == "lean":  # what learned-kp envs run: onnxruntime, one thread per vector-env group
+        runtime = OnnxDetector(detector)
+        for batch in INFERENCE_BATCHES:
+            work = lambda batch=batch: runtime(frames[:batch].numpy())  # noqa: E731
+            rate = _frames_per_second(work, batch, seconds)
+            rows.append(Row("inference", f"{arch}, onnxruntime 1 thread, batch {batch}", rate, "frames/s"))
     detector.train()
     optimizer = torch.optim.Adam(detector.parameters(), lr=1e-4)
 
@@ -96,20 +101,18 @@ def run(domains: list[str], seconds: float, num_envs: int = 8) -> list[Row]:
 
 
 def table(rows: list[Row]) -> str:
-    lines = [f"{'measure':10} {'config':34} {'value':>10} {'unit':9} {'vs pixels':>9}", "-" * 76]
+    lines = [f"{'measure':10} {'config':40} {'value':>10} {'unit':9} {'vs pixels':>9}", "-" * 82]
     for r in rows:
         ratio = f" {r.vs_pixels:9.2f}" if np.isfinite(r.vs_pixels) else ""
-        lines.append(f"{r.measure:10} {r.config:34} {r.value:10.0f} {r.unit:9}{ratio}")
+        lines.append(f"{r.measure:10} {r.config:40} {r.value:10.0f} {r.unit:9}{ratio}")
     return "\n".join(lines)
 
 
 def write_json(rows: list[Row], path: str, seconds: float) -> None:
-    report = {
-        "machine": bench.machine(),
-        "torch_threads": torch.get_num_threads(),
-        "seconds_per_config": seconds,
-        "repeats": bench.REPEATS,
-        "rows": [dataclasses.asdict(r) for r in rows],
-    }
-    with atomic_path(path) as temporary:
-        temporary.write_text(json.dumps(report, indent=2))
+    bench.write_report(
+        path,
+        [dataclasses.asdict(r) for r in rows],
+        torch_threads=torch.get_num_threads(),
+        seconds_per_config=seconds,
+        repeats=bench.REPEATS,
+    )

@@ -69,9 +69,7 @@ def spatial_softmax(heatmaps: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor,
     ys = torch.linspace(-1, 1, h, device=heatmaps.device, dtype=heatmaps.dtype)
     x = (probabilities.sum(dim=2) * xs).sum(dim=-1)
     y = (probabilities.sum(dim=3) * ys).sum(dim=-1)
-    peak = nn.functional.max_pool2d(
-        nn.functional.avg_pool2d(probabilities, 3, 1, 1, count_include_pad=False) * 9, (h, w)
-    ).reshape(b, k)
+    peak = (nn.functional.avg_pool2d(probabilities, 3, 1, 1, count_include_pad=False) * 9).amax(dim=(2, 3))
     return torch.stack([x, y], dim=-1), peak.clamp(0, 1), probabilities
 
 

@@ -1,5 +1,6 @@
 """The ``learned-kp`` observation: the K keypoints a detector finds in the frame, (x, y) in
-[-1, 1], then the joint velocities (10 x 2 + 9 = 29 dims with the shipped detectors).
+[-1, 1], then the joint velocities (10 x 2 + 9 = 29 dims with the shipped detectors), then, with
+``include_confidence=True``, the K confidences (39 dims).
 
 Shipped detectors live in ``shipped/{domain}-{black|textured}/`` beside this file; which one a
 background uses is ``Background.detector``. Each task version pins the sha256 of its weights
@@ -58,25 +59,30 @@ class LearnedKeypoints(ObservationProvider):
                 f"{path}: weights sha256 {digest[:12]} are not the {str(task.detector)[:12]} that {task.id} pins; "
                 "reinstall kpbench, or pass detector=FOLDER to use your own"
             )
-        self.detector, self.card = weights.load(path)
-        self.num_keypoints = self.detector.config.keypoints
+        from kpbench.detector.inference import OnnxDetector
+
+        torch_detector, self.card = weights.load(path)
+        self.detector = OnnxDetector(torch_detector)
+        self.num_keypoints = torch_detector.config.keypoints
         super().__init__(robot, task, detector)
 
     def make_space(self) -> spaces.Box:
-        low = np.r_[np.full(2 * self.num_keypoints, -1.0), np.full(self.robot.nv, -np.inf)].astype(np.float32)
-        return spaces.Box(low, -low, dtype=np.float32)
+        k, confidences = self.num_keypoints, self.num_keypoints if self.task.include_confidence else 0
+        low = np.r_[np.full(2 * k, -1.0), np.full(self.robot.nv, -np.inf), np.zeros(confidences)]
+        high = np.r_[np.ones(2 * k), np.full(self.robot.nv, np.inf), np.ones(confidences)]
+        return spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
 
     def observe(self, view: StepView) -> np.ndarray:
         return self.observe_batch([view])[0]
 
     def observe_batch(self, views: Sequence[StepView]) -> np.ndarray:
-        import torch
-
-        frames = torch.from_numpy(np.stack([view.frame for view in views]))
-        with torch.inference_mode():
-            keypoints, _ = self.detector(frames)
-        velocities = np.stack([view.state[self.robot.velocity_slice] for view in views])
-        return np.concatenate((keypoints.reshape(len(views), -1).numpy(), velocities), axis=1, dtype=np.float32)
+        keypoints, confidence = self.detector(np.stack([view.frame for view in views]))
+        # An expectation over the grid lies within [-1, 1]; float rounding can overshoot it by 1e-7.
+        keypoints = np.clip(keypoints.reshape(len(views), -1), -1.0, 1.0)
+        parts = [keypoints, np.stack([view.state[self.robot.velocity_slice] for view in views])]
+        if self.task.include_confidence:
+            parts.append(confidence)
+        return np.concatenate(parts, axis=1, dtype=np.float32)
 
     def keypoints_2d(self, observation: np.ndarray) -> np.ndarray:
         keypoints = np.asarray(observation[: 2 * self.num_keypoints]).reshape(self.num_keypoints, 2)
@@ -85,6 +91,10 @@ class LearnedKeypoints(ObservationProvider):
     @classmethod
     def with_detector(cls, task: registry.TaskSpec, detector: str) -> registry.TaskSpec:
         return dataclasses.replace(task, detector=weights_sha256(detector))
+
+    @classmethod
+    def with_confidence(cls, task: registry.TaskSpec) -> registry.TaskSpec:
+        return dataclasses.replace(task, include_confidence=True)
 
 
 register_provider(LearnedKeypoints)

@@ -9,12 +9,11 @@ import os
 from pathlib import Path
 from typing import Any
 
-import torch
 from safetensors.torch import load_file, save_file
 
 from kpbench.detector.model import DetectorConfig, KeypointDetector
 from kpbench.errors import KpbenchError
-from kpbench.fileio import atomic_path
+from kpbench.fileio import atomic_path, load_torch_state
 
 WEIGHTS, CONFIG = "detector.safetensors", "detector.json"
 
@@ -56,7 +55,4 @@ def load(path: str | os.PathLike) -> tuple[KeypointDetector, dict[str, Any]]:
 
 def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
     """A training checkpoint, read with ``weights_only=True``: a file that holds code is refused."""
-    try:
-        return torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as error:  # torch raises UnpicklingError, RuntimeError or EOFError
-        raise WeightsError(f"{path}: refused or unreadable checkpoint ({str(error).splitlines()[0]})") from None
+    return load_torch_state(path, WeightsError)

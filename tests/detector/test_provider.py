@@ -106,3 +106,33 @@ def test_async_vector_env_batches_detection_and_matches_single_envs(make_env):
         for action in actions:
             observation, *_ = env.step(action)
         np.testing.assert_allclose(observations[i], observation, atol=1e-5)
+
+
+def test_include_confidence_appends_the_k_confidences(make_env):
+    env = make_env("cheetah-learned-kp", include_confidence=True)
+    plain = make_env("cheetah-learned-kp")
+    assert env.task_spec.include_confidence and not plain.task_spec.include_confidence
+    observation, _ = env.reset(seed=3)
+    plain_observation, _ = plain.reset(seed=3)
+    assert observation.shape == (39,) and env.observation_space.contains(observation)
+    np.testing.assert_allclose(observation[:29], plain_observation, atol=1e-6)
+    detector, _ = weights.load(provider.shipped_detector("cheetah", "black"))
+    with torch.no_grad():
+        _, confidence = detector(torch.from_numpy(env.render()[None]))
+    np.testing.assert_allclose(observation[29:], confidence.numpy().ravel(), atol=1e-6)
+    with pytest.raises(ValueError, match="take include_confidence"):
+        kpbench.make("cheetah-pixels", include_confidence=True)
+
+
+def test_onnx_inference_equals_the_torch_detector_on_batches():
+    from kpbench.detector.inference import OnnxDetector
+
+    detector, _ = weights.load(provider.shipped_detector("walker", "black"))
+    frames = np.random.default_rng(0).integers(0, 256, (5, 128, 128, 3), dtype=np.uint8)
+    keypoints, confidence = OnnxDetector(detector)(frames)
+    with torch.no_grad():
+        expected = detector(torch.from_numpy(frames))
+    np.testing.assert_allclose(keypoints, expected[0].numpy(), atol=1e-5)
+    np.testing.assert_allclose(confidence, expected[1].numpy(), atol=1e-5)
+    with pytest.raises(ValueError, match="expected uint8 frames"):
+        OnnxDetector(detector)(frames.astype(np.float32))
