@@ -18,10 +18,15 @@ setup(
     python_requires=">=3.10",
     # The repository keeps task definitions at top level (tasks/, like dm_control/suite); they are
     # installed as kpbench.tasks so that a generic top-level name never lands in site-packages.
-    packages=["kpbench", "kpbench.datasets", "kpbench.detector", "kpbench.rl", "kpbench.tasks"],
-    package_dir={"kpbench": "kpbench", "kpbench.tasks": "tasks"},
+    packages=["kpbench", "kpbench.datasets", "kpbench.detector", "kpbench.rl", "kpbench.tasks", "kpbench.baselines"],
+    package_dir={"kpbench": "kpbench", "kpbench.tasks": "tasks", "kpbench.baselines": "baselines"},
     # The shipped learned-kp detectors: weights (safetensors) and their model cards.
-    package_data={"kpbench.datasets": ["catalogue.json"], "kpbench.detector": ["shipped/*/detector.*"]},
+    # The reference PPO configs (baselines/*.toml) travel with the package; results and policies do not.
+    package_data={
+        "kpbench.datasets": ["catalogue.json"],
+        "kpbench.detector": ["shipped/*/detector.*"],
+        "kpbench.baselines": ["*.toml"],
+    },
     install_requires=[
         "dm-control>=1.0.20",
         "mujoco>=3.1",
@@ -35,9 +40,14 @@ setup(
         "tqdm>=4.60",
         "safetensors>=0.4",
         "onnxruntime>=1.17",
+        "onnx>=1.15",
+        "matplotlib>=3.7",  # learning curves and leaderboard charts
+        "tomli>=2; python_version < '3.11'",
     ],
     extras_require={
-        "test": ["pytest>=8", "pytest-timeout>=2.2", "ruff>=0.5"],
+        # Ray is in the test extra too: the sweep test starts a real local Ray instance.
+        "test": ["pytest>=8", "pytest-timeout>=2.2", "ruff>=0.5", "ray>=2.9"],
+        "ray": ["ray>=2.9"],
     },
     entry_points={"console_scripts": ["kpbench=kpbench.cli:main"]},
     classifiers=[

@@ -408,6 +408,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(run=_bench)
     _add_data_commands(commands)
     _add_detector_commands(commands)
+    from kpbench.rl.cli import add_commands as add_rl_commands
+
+    add_rl_commands(commands)
     return parser
 
 

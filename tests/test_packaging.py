@@ -25,6 +25,7 @@ def test_wheel_installs_and_makes_a_task_outside_the_checkout(tmp_path):
     assert "kpbench/tasks/cheetah.py" in names and "kpbench/tasks/walker.py" in names
     for shipped in ("cheetah-black", "cheetah-textured", "walker-black", "walker-textured"):
         assert f"kpbench/detector/shipped/{shipped}/detector.safetensors" in names
+    assert "kpbench/baselines/ppo.toml" in names and "kpbench/baselines/walker-learned-kp.toml" in names
 
     fresh = tmp_path / "venv"
     venv.create(fresh, with_pip=True)
@@ -42,7 +43,8 @@ def test_wheel_installs_and_makes_a_task_outside_the_checkout(tmp_path):
             python,
             "-c",
             "import kpbench; env = kpbench.make('walker-true-kp'); print(kpbench.__file__, env.reset(seed=0)[0].shape);"
-            "env = kpbench.make('cheetah-learned-kp-textured'); print(env.reset(seed=0)[0].shape)",
+            "env = kpbench.make('cheetah-learned-kp-textured'); print(env.reset(seed=0)[0].shape);"
+            "from kpbench.rl import config; print(config.resolve('walker-joints')['algorithm']['learning_rate'])",
         ],
         cwd=outside,
         capture_output=True,
@@ -51,3 +53,4 @@ def test_wheel_installs_and_makes_a_task_outside_the_checkout(tmp_path):
     )
     assert result.returncode == 0, result.stderr
     assert str(fresh) in result.stdout and "(33,)" in result.stdout and "(29,)" in result.stdout
+    assert "0.0003" in result.stdout  # the baseline configs travel with the package

@@ -10,6 +10,7 @@ estimate instead of treating them as terminal); finished episodes' returns and l
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -44,6 +45,8 @@ class RslRlVecEnv(VecEnv):
         self.cfg = self.task_spec.describe()
         self.episode_length_buf = torch.zeros(num_envs, dtype=torch.long, device=device)
         self._returns = np.zeros(num_envs)
+        # Called after every step with the returns of the episodes it ended (progress bars).
+        self.listeners: list[Callable[[np.ndarray], None]] = []
         observations, _ = self.envs.reset(seed=seed)
         self._observations = self._group(observations)
 
@@ -61,6 +64,8 @@ class RslRlVecEnv(VecEnv):
         self._returns += rewards
         self.episode_length_buf += 1
         extras: dict[str, Any] = {"time_outs": torch.as_tensor(truncated & ~terminated, device=self.device)}
+        for listener in self.listeners:
+            listener(self._returns[done])
         if done.any():
             extras["log"] = {
                 "/episode/return": float(self._returns[done].mean()),

@@ -1,0 +1,1 @@
+"""The reference PPO baselines' configs, installed as ``kpbench.baselines`` (see README.md here)."""

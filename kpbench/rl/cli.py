@@ -1,0 +1,176 @@
+"""The PPO commands of ``kpbench``: ``train``, ``evaluate``, ``sweep`` and ``train-bench``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from kpbench.errors import KpbenchError
+
+
+def parse_overrides(items: list[str]) -> dict:
+    """``["algorithm.learning_rate=1e-4", "env.num_envs=4"]`` -> a nested dict; values are TOML
+    (numbers, booleans, "strings", [lists])."""
+    from kpbench.rl.config import tomllib
+
+    overrides: dict = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or "." not in key:
+            raise KpbenchError(f"--set {item!r}: expected SECTION.KEY=VALUE, e.g. algorithm.learning_rate=1e-4")
+        try:
+            value = tomllib.loads(f"v = {text}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = text  # a bare word: a string
+        *sections, last = key.split(".")
+        node = overrides
+        for section in sections:
+            node = node.setdefault(section, {})
+        node[last] = value
+    return overrides
+
+
+def _train(args: argparse.Namespace) -> None:
+    from kpbench.rl.train import train
+
+    result = train(args.task_id, args.steps, args.seed, args.out, args.config, parse_overrides(args.set))
+    final, timing = result["final"], result["timing"]
+    print(
+        f"{result['task']['id']} seed {args.seed}: {result['env_steps']:,} env steps in {timing['seconds']:.0f} s "
+        f"({timing['env_steps_per_second']} steps/s); evaluation return {final['mean']:.1f} +- {final['std']:.1f}"
+    )
+    print(f"wrote {args.out}/result.json, policy.onnx, returns.csv; TensorBoard: tensorboard --logdir {args.out}")
+
+
+def _evaluate(args: argparse.Namespace) -> None:
+    from kpbench.fileio import atomic_path
+    from kpbench.rl.evaluate import evaluate_onnx
+
+    report = evaluate_onnx(args.task_id, args.policy, args.episodes, args.seed, args.vectorization)
+    print(f"{report['task']['id']}: return {report['mean']:.1f} +- {report['std']:.1f} over {args.episodes} episodes")
+    if args.json:
+        with atomic_path(args.json) as temporary:
+            temporary.write_text(json.dumps(report, indent=2))
+        print(f"wrote {args.json}")
+
+
+def _sweep(args: argparse.Namespace) -> None:
+    from kpbench.rl.sweep import parse_seeds, sweep
+
+    tasks = [task for text in args.tasks for task in text.split(",") if task]
+    sweep(
+        tasks,
+        parse_seeds(args.seeds),
+        args.steps,
+        args.out,
+        workers=args.workers,
+        ray_address=args.ray,
+        config_file=args.config,
+        overrides=parse_overrides(args.set),
+    )
+
+
+def _train_bench(args: argparse.Namespace) -> None:
+    from kpbench.rl import bench
+
+    rows = bench.run(args.tasks, args.iterations)
+    print(bench.table(rows))
+    if args.json:
+        bench.write_json(rows, args.json, args.iterations)
+        print(f"wrote {args.json}")
+
+
+def _baselines_collect(args: argparse.Namespace) -> None:
+    from kpbench.rl.report import collect
+
+    copied = collect(args.runs, args.baselines)
+    print(f"copied {len(copied)} finished run(s) into {args.baselines}/results and {args.baselines}/policies")
+
+
+def _baselines_report(args: argparse.Namespace) -> None:
+    from kpbench.rl.report import report
+
+    print(report(args.results, args.out))
+    print(f"wrote {args.out}/learning_curves.png and {args.out}/RESULTS.md")
+
+
+def _add_config_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", help="a PPO config file (default: baselines/<domain>-<observation>.toml)")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=VALUE",
+        help="override one config value, e.g. --set algorithm.learning_rate=1e-4 (repeatable)",
+    )
+
+
+def add_commands(commands) -> None:
+    p = commands.add_parser(
+        "train",
+        help="train PPO (rsl-rl) on a task",
+        description="Train the reference PPO (rsl-rl, the study's Table 1) on a task; resumes from OUT/checkpoint.pt.",
+    )
+    p.add_argument("task_id", metavar="TASK_ID")
+    p.add_argument("--steps", type=int, default=1_000_000, help="env steps (default 1,000,000)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", required=True, help="run folder")
+    _add_config_options(p)
+    p.set_defaults(run=_train)
+
+    p = commands.add_parser(
+        "evaluate",
+        help="evaluate an ONNX policy",
+        description="Run an ONNX policy (onnxruntime, deterministic) for N episodes seeded SEED, SEED+1, ...",
+    )
+    p.add_argument("task_id", metavar="TASK_ID")
+    p.add_argument("--policy", required=True, help="an .onnx policy (kpbench train writes policy.onnx)")
+    p.add_argument("--episodes", type=int, default=10)
+    p.add_argument("--seed", type=int, default=0, help="seed of the first episode (default 0)")
+    p.add_argument("--vectorization", default="sync", choices=["sync", "async"])
+    p.add_argument("--json", help="write the report here")
+    p.set_defaults(run=_evaluate)
+
+    p = commands.add_parser(
+        "sweep",
+        help="many training runs, locally or on Ray",
+        description="Train every (task, seed) into OUT/<task>/seed<S>/, skipping finished runs.",
+    )
+    p.add_argument("--tasks", nargs="+", required=True, help="task ids (space- or comma-separated)")
+    p.add_argument("--seeds", default="0-4", help="e.g. 0-4 or 0,3,7 (default 0-4)")
+    p.add_argument("--steps", type=int, default=1_000_000)
+    p.add_argument("--out", required=True)
+    p.add_argument("--workers", type=int, default=1, help="local runs at a time (default 1)")
+    p.add_argument("--ray", metavar="ADDRESS", help="run on Ray: a cluster address, 'auto', or 'local'")
+    _add_config_options(p)
+    p.set_defaults(run=_sweep)
+
+    baselines = commands.add_parser(
+        "baselines",
+        help="the committed reference results",
+        description="Gather finished runs into baselines/ and plot and tabulate them.",
+    )
+    sub = baselines.add_subparsers(dest="baselines_command", required=True, metavar="BASELINES_COMMAND")
+    p = sub.add_parser("collect", help="copy finished runs into baselines/", description="Copy results and policies.")
+    p.add_argument("runs", help="a sweep's output folder (<task>/seed<S>/result.json)")
+    p.add_argument("--baselines", default="baselines", help="destination (default baselines)")
+    p.set_defaults(run=_baselines_collect)
+    p = sub.add_parser("report", help="learning curves and the results table", description="Plot and tabulate.")
+    p.add_argument("--results", default="baselines/results")
+    p.add_argument("--out", default="baselines")
+    p.set_defaults(run=_baselines_report)
+
+    p = commands.add_parser(
+        "train-bench",
+        help="PPO training throughput per task",
+        description="Env steps/s of PPO training per task, split into rollout and update time, "
+        "beside the env alone in the same run.",
+    )
+    p.add_argument(
+        "--tasks",
+        nargs="+",
+        default=["cheetah-joints", "walker-joints", "cheetah-true-kp", "walker-true-kp", "cheetah-learned-kp"],
+    )
+    p.add_argument("--iterations", type=int, default=5, help="PPO updates per task (4,000 steps each)")
+    p.add_argument("--json", help="also write the table as JSON")
+    p.set_defaults(run=_train_bench)

@@ -1,0 +1,94 @@
+"""PPO configs: one TOML file per task in ``baselines/`` (installed as ``kpbench.baselines``),
+each naming a base file (the study's Table 1, ``ppo.toml``) whose values it may override.
+
+``resolve`` merges a task's file over its base into one plain dict, which a run records whole in
+its ``config.json``; ``runner_config`` turns it into the dict rsl-rl's ``OnPolicyRunner`` takes.
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+from pathlib import Path
+from typing import Any
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
+
+from kpbench import registry
+from kpbench.errors import KpbenchError
+
+SECTIONS = ("env", "runner", "algorithm", "actor", "critic", "evaluation")
+
+
+class ConfigError(KpbenchError):
+    """A PPO config file that is missing, malformed, or names keys kpbench does not know."""
+
+
+def config_dir() -> Path:
+    """Where the baseline configs are: the repository's ``baselines/``, installed as a package."""
+    from importlib.resources import files
+
+    return Path(str(files("kpbench.baselines")))
+
+
+def config_path(task_id: str) -> Path:
+    """The baseline config of a task: ``baselines/{domain}-{observation}.toml``; the background
+    does not change PPO's settings, so textured tasks share their black twin's file."""
+    task = registry.spec(task_id)
+    path = config_dir() / f"{task.domain}-{task.observation}.toml"
+    if not path.is_file():
+        raise ConfigError(f"{task.id}: no baseline config {path.name}; pass --config FILE (see baselines/ppo.toml)")
+    return path
+
+
+def _read(path: Path) -> dict[str, Any]:
+    try:
+        return tomllib.loads(path.read_text())
+    except (OSError, tomllib.TOMLDecodeError) as error:
+        raise ConfigError(f"{path}: not a readable TOML config ({error})") from None
+
+
+def _merge(base: dict, override: dict) -> dict:
+    merged = copy.deepcopy(base)
+    for key, value in override.items():
+        if isinstance(value, dict) and isinstance(merged.get(key), dict):
+            merged[key] = _merge(merged[key], value)
+        else:
+            merged[key] = copy.deepcopy(value)
+    return merged
+
+
+def resolve(task_id: str, path: str | os.PathLike | None = None) -> dict[str, Any]:
+    """The full config for training ``task_id``: the file (default: the task's baseline config)
+    merged over its ``base``, with ``task`` set to the canonical versioned id."""
+    path = Path(path) if path is not None else config_path(task_id)
+    own = _read(path)
+    config: dict[str, Any] = {}
+    if "base" in own:
+        config = _read(path.parent / own.pop("base"))
+    config = _merge(config, own)
+    unknown = sorted(set(config) - set(SECTIONS) - {"task"})
+    missing = [section for section in SECTIONS if section not in config]
+    if unknown or missing:
+        raise ConfigError(
+            f"{path}: unknown section(s) {unknown} / missing section(s) {missing}; see baselines/ppo.toml"
+        )
+    config["task"] = registry.spec(task_id).id
+    config["source"] = str(path)
+    return config
+
+
+def runner_config(config: dict[str, Any]) -> dict[str, Any]:
+    """A fresh dict for ``OnPolicyRunner`` (it pops ``class_name`` keys, so never reuse one)."""
+    train = copy.deepcopy(config["runner"])
+    for section in ("algorithm", "actor", "critic"):
+        train[section] = copy.deepcopy(config[section])
+    train["logger"] = "tensorboard"
+    return train
+
+
+def steps_per_update(config: dict[str, Any]) -> int:
+    return int(config["env"]["num_envs"]) * int(config["runner"]["num_steps_per_env"])

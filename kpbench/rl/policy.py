@@ -1,0 +1,90 @@
+"""Trained policies as ONNX files: the actor's observation normalizer and MLP, deterministic
+actions, and the task they were trained on in the file's metadata. They run with onnxruntime
+alone, so evaluating a policy never unpickles anything."""
+
+from __future__ import annotations
+
+import json
+import os
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from kpbench.errors import KpbenchError
+from kpbench.fileio import atomic_path
+
+OPSET = 18
+
+
+class PolicyError(KpbenchError):
+    """A policy file that is missing, not ONNX, or made for another task."""
+
+
+def export_onnx(actor, path: str | os.PathLike, metadata: dict[str, Any]) -> Path:
+    """Writes ``actor`` (an rsl-rl ``MLPModel``) as ONNX: input ``obs`` (B, D), output
+    ``actions`` (B, A); ``metadata`` (task spec, training run) goes into the file as JSON."""
+    import onnx
+    import torch
+
+    model = actor.as_onnx(verbose=False).to("cpu").eval()
+    path = Path(path)
+    with atomic_path(path) as temporary, warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the TorchScript exporter announces its own deprecation
+        torch.onnx.export(
+            model,
+            model.get_dummy_inputs(),
+            str(temporary),
+            input_names=["obs"],
+            output_names=["actions"],
+            dynamic_axes={"obs": {0: "batch"}, "actions": {0: "batch"}},
+            opset_version=OPSET,
+            dynamo=False,
+        )
+        graph = onnx.load(str(temporary))
+        entry = graph.metadata_props.add()
+        entry.key, entry.value = "kpbench", json.dumps(metadata)
+        onnx.save(graph, str(temporary))
+    return path
+
+
+class OnnxPolicy:
+    """``policy(observations)`` -> deterministic actions, for float32 observations (B, D)."""
+
+    def __init__(self, path: str | os.PathLike, threads: int = 1) -> None:
+        import onnxruntime
+
+        self.path = Path(path)
+        if not self.path.is_file():
+            raise PolicyError(f"{self.path}: no such policy file (expected an .onnx from kpbench train)")
+        options = onnxruntime.SessionOptions()
+        options.intra_op_num_threads = threads
+        options.inter_op_num_threads = 1
+        try:
+            self.session = onnxruntime.InferenceSession(str(self.path), options, providers=["CPUExecutionProvider"])
+        except Exception as error:  # onnxruntime raises its own exception types for any bad file
+            raise PolicyError(f"{self.path}: not a readable ONNX policy ({str(error).splitlines()[0][:200]})") from None
+        inputs = self.session.get_inputs()
+        if len(inputs) != 1 or len(inputs[0].shape) != 2:
+            raise PolicyError(f"{self.path}: expected one input of shape (batch, observation dims)")
+        self.input_name = inputs[0].name
+        self.observation_dims = inputs[0].shape[1]
+        raw = self.session.get_modelmeta().custom_metadata_map.get("kpbench")
+        self.metadata: dict[str, Any] = json.loads(raw) if raw else {}
+
+    def check_task(self, task_id: str, observation_dims: int) -> None:
+        """Refuses a policy whose input does not fit the task's observations."""
+        if isinstance(self.observation_dims, int) and self.observation_dims != observation_dims:
+            trained = self.metadata.get("task", {}).get("id", "another task")
+            raise PolicyError(
+                f"{self.path}: takes {self.observation_dims}-dim observations (trained on {trained}); "
+                f"{task_id} gives {observation_dims}"
+            )
+
+    def __call__(self, observations: np.ndarray) -> np.ndarray:
+        observations = np.asarray(observations, dtype=np.float32)
+        if observations.ndim == 1:
+            observations = observations[None]
+        (actions,) = self.session.run(None, {self.input_name: observations})
+        return actions

@@ -1,0 +1,143 @@
+"""The reference baselines as committed data: ``kpbench baselines collect`` copies finished runs
+(a sweep's ``<task>/seed<S>/``) into ``baselines/results/<task>-seed<S>.json`` and
+``baselines/policies/<task>-seed<S>.onnx``; ``kpbench baselines report`` turns those results into
+the learning-curve figure (mean +- std over seeds, one panel per robot, like the study's Figure 5)
+and the results table beside the study's Table 2 and CleanRL's PPO."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from kpbench.fileio import atomic_path
+
+# The study's Table 2 (Gym's reward scale, 5M steps, 5 seeds) and CleanRL's PPO on dm_control at
+# 1M steps (3 seeds): references, not comparable numbers - the study's scale is not 0-1000.
+STUDY_TABLE_2 = {
+    ("cheetah", "joints"): "4085 ± 1017",
+    ("cheetah", "true-kp"): "2126 ± 1551",
+    ("cheetah", "learned-kp"): "4346 ± 534",
+    ("walker", "joints"): "3327 ± 1847",
+    ("walker", "true-kp"): "3505 ± 1812",
+    ("walker", "learned-kp"): "2844 ± 1907",
+}
+CLEANRL_1M = {"cheetah": "432.6 ± 82.5", "walker": "392.5 ± 56.3"}
+OBSERVATIONS = ("joints", "true-kp", "learned-kp")
+
+
+def collect(runs: str | os.PathLike, baselines: str | os.PathLike) -> list[Path]:
+    """Copies every finished run under ``runs`` into ``baselines``; returns the result files."""
+    runs, baselines = Path(runs), Path(baselines)
+    copied = []
+    for result_path in sorted(runs.glob("*/seed*/result.json")):
+        result = json.loads(result_path.read_text())
+        name = f"{result['task']['id']}-seed{result['seed']}"
+        with atomic_path(baselines / "policies" / f"{name}.onnx") as temporary:
+            shutil.copyfile(result_path.parent / result["policy"], temporary)
+        result = {**result, "policy": f"../policies/{name}.onnx"}
+        with atomic_path(baselines / "results" / f"{name}.json") as temporary:
+            temporary.write_text(json.dumps(result, indent=2))
+        copied.append(baselines / "results" / f"{name}.json")
+    return copied
+
+
+def load_results(results: str | os.PathLike) -> dict[tuple[str, str, str], list[dict]]:
+    """Results grouped by (domain, observation, background), seeds in order."""
+    grouped: dict[tuple[str, str, str], list[dict]] = defaultdict(list)
+    for path in sorted(Path(results).glob("*.json")):
+        result = json.loads(path.read_text())
+        task = result["task"]
+        grouped[(task["domain"], task["observation"], task["background"])].append(result)
+    for runs in grouped.values():
+        runs.sort(key=lambda r: r["seed"])
+    return dict(grouped)
+
+
+def _curve(runs: list[dict]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Evaluation return at the env steps every run reached: steps, mean, std over seeds."""
+    common = sorted(set.intersection(*({e["env_steps"] for e in r["evaluations"]} for r in runs)))
+    values = np.array([[_mean_at(r, s) for s in common] for r in runs])
+    return np.array(common), values.mean(axis=0), values.std(axis=0)
+
+
+def _mean_at(run: dict, steps: int) -> float | None:
+    return next((e["mean"] for e in run["evaluations"] if e["env_steps"] == steps), None)
+
+
+def table(grouped: dict[tuple[str, str, str], list[dict]]) -> str:
+    """Markdown: final evaluation return per task (mean ± std over seeds), at each task's budget
+    and at the budget that all tasks of the robot reached, beside the references."""
+    lines = [
+        "| task | seeds | env steps | return (mean ± std) | at common budget | study Table 2 (Gym scale, 5M) "
+        "| CleanRL PPO 1M |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for domain in ("cheetah", "walker"):
+        keys = [k for k in grouped if k[0] == domain and k[2] == "black"]
+        if not keys:
+            continue
+        common = min(min(r["env_steps"] for r in grouped[k]) for k in keys)
+        for observation in OBSERVATIONS:
+            runs = grouped.get((domain, observation, "black"))
+            if not runs:
+                continue
+            finals = np.array([r["final"]["mean"] for r in runs])
+            steps = min(r["env_steps"] for r in runs)
+            at_common = [_mean_at(r, common) for r in runs]
+            common_text = "-"
+            if None not in at_common:
+                common_text = f"{np.mean(at_common):.1f} ± {np.std(at_common):.1f} ({common:,})"
+            lines.append(
+                f"| {runs[0]['task']['id']} | {len(runs)} | {steps:,} | {finals.mean():.1f} ± {finals.std():.1f} "
+                f"| {common_text} | {STUDY_TABLE_2[(domain, observation)]} | {CLEANRL_1M[domain]} |"
+            )
+    return "\n".join(lines)
+
+
+def plot(grouped: dict[tuple[str, str, str], list[dict]], path: str | os.PathLike) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
+    for axis, domain in zip(axes, ("cheetah", "walker")):
+        for observation in OBSERVATIONS:
+            runs = grouped.get((domain, observation, "black"))
+            if not runs:
+                continue
+            steps, mean, std = _curve(runs)
+            line = axis.plot(steps / 1e6, mean, label=f"{observation} ({len(runs)} seeds)")[0]
+            axis.fill_between(steps / 1e6, mean - std, mean + std, color=line.get_color(), alpha=0.2)
+        axis.set_title(f"{domain} ({'run' if domain == 'cheetah' else 'walk'}), black background")
+        axis.set_xlabel("env steps (millions)")
+        axis.grid(alpha=0.3)
+        axis.legend(loc="upper left")
+    axes[0].set_ylabel("evaluation return (10 episodes, deterministic)")
+    figure.suptitle("kpbench reference PPO (rsl-rl, the study's Table 1): mean ± std over seeds")
+    figure.tight_layout()
+    with atomic_path(path) as temporary:
+        figure.savefig(temporary, dpi=120)
+    plt.close(figure)
+
+
+def report(results: str | os.PathLike, out: str | os.PathLike) -> str:
+    """Writes ``out/learning_curves.png`` and ``out/RESULTS.md``; returns the table."""
+    grouped = load_results(results)
+    if not grouped:
+        raise FileNotFoundError(f"{results}: no result files (run kpbench baselines collect first)")
+    out = Path(out)
+    plot(grouped, out / "learning_curves.png")
+    text = table(grouped)
+    with atomic_path(out / "RESULTS.md") as temporary:
+        temporary.write_text(
+            "# Reference PPO results\n\nGenerated by `kpbench baselines report`; evaluation return = mean of 10 "
+            "deterministic episodes on fixed evaluation seeds, then mean ± std over training seeds.\n\n"
+            f"{text}\n\n![learning curves](learning_curves.png)\n"
+        )
+    return text

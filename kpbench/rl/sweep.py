@@ -1,0 +1,139 @@
+"""``kpbench sweep``: many independent training runs, in a local process pool or on a Ray cluster.
+
+Layout: ``out/<task id>/seed<S>/``, each a ``kpbench train`` folder; a folder that holds
+``result.json`` is finished and skipped, so an interrupted sweep resumes where it stopped.
+
+On Ray each run is one Ray task. It trains in a scratch folder of the node it lands on and
+returns the run's small files (result, config, curve, ONNX policy); the driver writes them into
+the layout, result.json last, so a cluster needs no shared filesystem.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import multiprocessing
+import os
+import tempfile
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from kpbench import registry
+from kpbench.errors import KpbenchError
+from kpbench.fileio import atomic_path
+from kpbench.rl.train import CONFIG, POLICY, RESULT
+
+# What a Ray task sends back; TensorBoard logs and checkpoints stay on the node.
+RETURNED_FILES = (CONFIG, "returns.csv", POLICY, RESULT)
+
+
+@dataclass(frozen=True)
+class Run:
+    task: str  # canonical versioned id
+    seed: int
+
+    def folder(self, out: Path) -> Path:
+        return out / self.task / f"seed{self.seed}"
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``"0-4"`` -> [0, 1, 2, 3, 4]; ``"0,3,7"`` and mixes like ``"0-2,9"`` too."""
+    seeds: list[int] = []
+    try:
+        for part in text.split(","):
+            low, _, high = part.strip().partition("-")
+            seeds.extend(range(int(low), int(high or low) + 1))
+    except ValueError:
+        raise KpbenchError(f"--seeds {text!r}: expected a range like 0-4 or a list like 0,3,7") from None
+    if not seeds:
+        raise KpbenchError(f"--seeds {text!r}: no seeds")
+    return sorted(set(seeds))
+
+
+def plan(tasks: Iterable[str], seeds: Iterable[int], out: Path) -> tuple[list[Run], list[Run]]:
+    """All runs of the sweep, split into (to do, already finished); seed by seed, so that a sweep
+    stopped halfway has the same number of seeds of every task."""
+    tasks = [registry.spec(task).id for task in tasks]
+    runs = [Run(task, seed) for seed in seeds for task in tasks]
+    finished = [run for run in runs if (run.folder(out) / RESULT).is_file()]
+    return [run for run in runs if run not in finished], finished
+
+
+def _train_one(run: Run, steps: int, folder: str, config_file: str | None, overrides: dict, threads: int) -> dict:
+    import torch
+
+    from kpbench.rl.train import train
+
+    torch.set_num_threads(threads)
+    return train(run.task, steps, run.seed, folder, config_file, overrides, progress=False)
+
+
+def _train_on_ray_node(
+    run: Run, steps: int, config_file: str | None, overrides: dict, threads: int
+) -> dict[str, bytes]:
+    with tempfile.TemporaryDirectory(prefix="kpbench-run-") as scratch:
+        _train_one(run, steps, scratch, config_file, overrides, threads)
+        return {name: (Path(scratch) / name).read_bytes() for name in RETURNED_FILES}
+
+
+def _write_run(folder: Path, files: dict[str, bytes]) -> None:
+    for name in RETURNED_FILES:  # result.json last: its presence marks the run finished
+        with atomic_path(folder / name) as temporary:
+            temporary.write_bytes(files[name])
+
+
+def sweep(
+    tasks: list[str],
+    seeds: list[int],
+    steps: int,
+    out: str | os.PathLike,
+    workers: int = 1,
+    ray_address: str | None = None,
+    config_file: str | None = None,
+    overrides: dict[str, Any] | None = None,
+    log=print,
+) -> list[Run]:
+    """Runs every (task, seed) not finished yet; returns the runs this call trained."""
+    out = Path(out)
+    todo, finished = plan(tasks, seeds, out)
+    log(f"sweep: {len(todo)} run(s) to do, {len(finished)} already finished in {out}")
+    if not todo:
+        return []
+    overrides = overrides or {}
+    threads = max(1, (os.cpu_count() or 1) // max(1, workers))
+    if ray_address is not None:
+        _sweep_on_ray(todo, steps, out, ray_address, config_file, overrides, log)
+        return todo
+    context = multiprocessing.get_context("spawn")  # no inherited GL contexts or torch threads
+    with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+        futures = {
+            pool.submit(_train_one, run, steps, str(run.folder(out)), config_file, overrides, threads): run
+            for run in todo
+        }
+        for future in concurrent.futures.as_completed(futures):
+            run = futures[future]
+            result = future.result()
+            log(f"done {run.task} seed {run.seed}: return {result['final']['mean']:.1f} -> {run.folder(out)}")
+    return todo
+
+
+def _sweep_on_ray(todo: list[Run], steps: int, out: Path, address: str, config_file, overrides, log) -> None:
+    try:
+        import ray
+    except ModuleNotFoundError:
+        raise KpbenchError("--ray needs Ray: pip install 'kpbench[ray]'") from None
+    started_here = not ray.is_initialized()
+    if started_here:  # "local" starts a private instance on this machine; else connect to the cluster
+        ray.init(address=None if address == "local" else address, include_dashboard=False, log_to_driver=False)
+    try:
+        remote = ray.remote(num_cpus=1)(_train_on_ray_node)
+        pending = {remote.remote(run, steps, config_file, overrides, 1): run for run in todo}
+        while pending:
+            ready, _ = ray.wait(list(pending), num_returns=1)
+            run = pending.pop(ready[0])
+            _write_run(run.folder(out), ray.get(ready[0]))
+            log(f"done {run.task} seed {run.seed} (ray) -> {run.folder(out)}")
+    finally:
+        if started_here:
+            ray.shutdown()

@@ -1,0 +1,221 @@
+"""``kpbench train``: PPO (rsl-rl's ``OnPolicyRunner``, unchanged) on a kpbench task.
+
+A run's folder holds:
+- ``config.json``: the fully resolved config (baselines/ppo.toml + the task's file + overrides);
+- ``rsl_rl/``: rsl-rl's TensorBoard logs and checkpoints (``model_<it>.pt``), with our evaluation
+  returns beside them (``Eval/mean_return``), and ``console.log`` (rsl-rl's per-iteration printout);
+- ``returns.csv``: env steps, mean training-episode return, mean and std evaluation return;
+- ``checkpoint.pt``: models, optimizer and evaluations so far, read back with ``weights_only=True``
+  (an interrupted run resumes from it; its episodes restart);
+- ``policy.onnx``: the final actor with its observation normalizer (``kpbench evaluate`` runs it);
+- ``result.json``, written last: the run's summary. A folder with it is a finished run.
+
+Evaluation: every ``evaluation.every_steps`` env steps and at the end, ``evaluation.episodes``
+episodes with deterministic actions, seeded from ``EVALUATION_SEED`` (disjoint from the seeds of
+the training envs, ``TRAINING_SEED_STRIDE * seed + i``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import hashlib
+import json
+import math
+import os
+import time
+from collections import deque
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from kpbench import bench
+from kpbench.errors import KpbenchError
+from kpbench.fileio import atomic_path, load_torch_state
+from kpbench.rl import config as configs
+from kpbench.rl.evaluate import EVALUATION_SEED, MAX_TRAINING_SEED, TRAINING_SEED_STRIDE, run_episodes, summary
+from kpbench.rl.policy import export_onnx
+from kpbench.rl.vecenv import OBSERVATION_GROUP, RslRlVecEnv
+from kpbench.vector import make_vec
+from kpbench.version import __version__
+
+RESULT, POLICY, CHECKPOINT, CONFIG = "result.json", "policy.onnx", "checkpoint.pt", "config.json"
+RESULT_SCHEMA = 1
+
+
+class _Timed:
+    """Wraps PPO's ``update``: adds up the seconds spent in it, and gives it ``threads`` torch
+    threads while the rollout keeps one. A rollout's policy acts on a few observations at a time,
+    where more threads only spin, on the core that an async env worker needs."""
+
+    def __init__(self, method, threads: int | None = None) -> None:
+        self.method, self.seconds = method, 0.0
+        self.threads = threads or torch.get_num_threads()
+        torch.set_num_threads(1)
+
+    def restore(self) -> None:
+        """Gives the caller back the torch threads it had."""
+        torch.set_num_threads(self.threads)
+
+    def __call__(self, *args, **kwargs):
+        start = time.perf_counter()
+        torch.set_num_threads(self.threads)
+        try:
+            return self.method(*args, **kwargs)
+        finally:
+            torch.set_num_threads(1)
+            self.seconds += time.perf_counter() - start
+
+
+def _write_json(path: Path, data: dict) -> None:
+    with atomic_path(path) as temporary:
+        temporary.write_text(json.dumps(data, indent=2))
+
+
+def _actor_policy(actor):
+    def act(observations: np.ndarray) -> np.ndarray:
+        with torch.inference_mode():
+            tensor = torch.as_tensor(observations, dtype=torch.float32)
+            return actor({OBSERVATION_GROUP: tensor}).numpy()
+
+    return act
+
+
+def train(
+    task_id: str,
+    steps: int,
+    seed: int,
+    out: str | os.PathLike,
+    config_file: str | os.PathLike | None = None,
+    overrides: dict[str, Any] | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Trains PPO on ``task_id`` for ``steps`` env steps (rounded up to whole updates) into
+    ``out``; returns the run's result (also written to ``out/result.json``)."""
+    from rsl_rl.runners import OnPolicyRunner
+
+    if not 0 <= seed <= MAX_TRAINING_SEED:
+        raise KpbenchError(f"seed {seed} is outside 0..{MAX_TRAINING_SEED}; evaluation seeds start above it")
+    if steps <= 0:
+        raise KpbenchError(f"--steps must be positive, got {steps}")
+    config = configs._merge(configs.resolve(task_id, config_file), overrides or {})
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    per_update = configs.steps_per_update(config)
+    iterations = math.ceil(steps / per_update)
+    every = max(1, round(config["evaluation"]["every_steps"] / per_update))
+    _write_json(out / CONFIG, {**config, "steps": steps, "seed": seed, "iterations": iterations})
+
+    torch.manual_seed(seed)
+    np.random.seed(seed)
+    env = RslRlVecEnv(
+        config["task"], config["env"]["num_envs"], TRAINING_SEED_STRIDE * seed, config["env"]["vectorization"]
+    )
+    evaluation_envs = make_vec(config["task"], config["evaluation"]["episodes"], config["env"]["vectorization"])
+    log_dir = out / "rsl_rl"
+    log_dir.mkdir(exist_ok=True)
+    with open(log_dir / "console.log", "a") as console, contextlib.redirect_stdout(console):  # its model printout
+        runner = OnPolicyRunner(env, configs.runner_config(config), str(log_dir), device="cpu")
+    update = runner.alg.update = _Timed(runner.alg.update)
+    state = _resume(out / CHECKPOINT, runner)
+    done = state["iterations"]
+
+    recent: deque[float] = deque(maxlen=20)
+    since_evaluation: list[float] = []
+    bar = tqdm(
+        total=iterations * per_update, initial=done * per_update, unit="step", desc=config["task"], disable=not progress
+    )
+
+    def on_step(returns: np.ndarray) -> None:
+        bar.update(env.num_envs)
+        recent.extend(returns.tolist())
+        since_evaluation.extend(returns.tolist())
+
+    env.listeners.append(on_step)
+    began = time.perf_counter()
+    from torch.utils.tensorboard import SummaryWriter
+
+    writer = SummaryWriter(str(log_dir))
+    try:
+        while done < iterations:
+            chunk = min(every, iterations - done)
+            with open(log_dir / "console.log", "a") as console, contextlib.redirect_stdout(console):
+                runner.learn(chunk)
+            runner.current_learning_iteration += 1  # learn() leaves it on its last iteration
+            done += chunk
+            returns = run_episodes(evaluation_envs, _actor_policy(runner.get_inference_policy()), EVALUATION_SEED)
+            evaluation = {"env_steps": done * per_update, **summary(returns)}
+            evaluation["train_return"] = float(np.mean(since_evaluation)) if since_evaluation else float("nan")
+            since_evaluation.clear()
+            state["evaluations"].append(evaluation)
+            writer.add_scalar("Eval/mean_return", evaluation["mean"], evaluation["env_steps"])
+            writer.flush()
+            _save_checkpoint(out / CHECKPOINT, runner, done, state["evaluations"])
+            _write_csv(out / "returns.csv", state["evaluations"])
+            elapsed = time.perf_counter() - began
+            bar.set_postfix(
+                eval=f"{evaluation['mean']:.0f}",
+                train=f"{np.mean(recent):.0f}" if recent else "-",
+                sps=f"{(done - state['iterations']) * per_update / elapsed:.0f}",
+            )
+    finally:
+        update.restore()
+        bar.close()
+        writer.close()
+        env.close()
+        evaluation_envs.close()
+    seconds = time.perf_counter() - began
+    trained_steps = (done - state["iterations"]) * per_update
+    policy_path = export_onnx(
+        runner.alg.get_policy(),
+        out / POLICY,
+        {"task": env.task_spec.describe(), "seed": seed, "env_steps": done * per_update, "kpbench": __version__},
+    )
+    result = {
+        "schema": RESULT_SCHEMA,
+        "task": env.task_spec.describe(),
+        "seed": seed,
+        "env_steps": done * per_update,
+        "final": state["evaluations"][-1],
+        "evaluations": state["evaluations"],
+        "policy": POLICY,
+        "policy_sha256": hashlib.sha256(policy_path.read_bytes()).hexdigest(),
+        "timing": {
+            "seconds": round(seconds, 3),
+            "env_steps_per_second": round(trained_steps / seconds, 1) if trained_steps else None,
+            "update_seconds": round(update.seconds, 3),
+            "rollout_and_evaluation_seconds": round(seconds - update.seconds, 3),
+        },
+        "config": config,
+        "kpbench": __version__,
+        "machine": bench.machine(),
+    }
+    _write_json(out / RESULT, result)
+    return result
+
+
+def _save_checkpoint(path: Path, runner, iterations: int, evaluations: list[dict]) -> None:
+    state = {**runner.alg.save(), "iterations": iterations, "evaluations_json": json.dumps(evaluations)}
+    with atomic_path(path) as temporary:
+        torch.save(state, temporary)
+
+
+def _resume(path: Path, runner) -> dict[str, Any]:
+    """Loads our own checkpoint (never rsl-rl's ``load``, which unpickles with weights_only=False)."""
+    if not path.exists():
+        return {"iterations": 0, "evaluations": []}
+    state = load_torch_state(path, KpbenchError)
+    runner.alg.load(state, None, strict=True)
+    runner.current_learning_iteration = int(state["iterations"])
+    return {"iterations": int(state["iterations"]), "evaluations": json.loads(state["evaluations_json"])}
+
+
+def _write_csv(path: Path, evaluations: list[dict]) -> None:
+    with atomic_path(path) as temporary, open(temporary, "w", newline="") as handle:
+        rows = csv.writer(handle)
+        rows.writerow(["env_steps", "train_return", "eval_return_mean", "eval_return_std"])
+        for e in evaluations:
+            rows.writerow([e["env_steps"], f"{e['train_return']:.2f}", f"{e['mean']:.2f}", f"{e['std']:.2f}"])

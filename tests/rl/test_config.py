@@ -1,0 +1,54 @@
+import pytest
+
+from kpbench.rl import config
+from kpbench.rl.cli import parse_overrides
+
+
+def test_task_files_resolve_to_the_studys_table_1_in_full():
+    resolved = config.resolve("walker-joints")
+    algorithm, actor, critic = resolved["algorithm"], resolved["actor"], resolved["critic"]
+    assert resolved["task"] == "walker-joints-v0"
+    assert (algorithm["learning_rate"], algorithm["gamma"], algorithm["clip_param"]) == (3e-4, 0.99, 0.2)
+    assert (algorithm["entropy_coef"], algorithm["schedule"]) == (1e-4, "fixed")
+    assert actor["hidden_dims"] == critic["hidden_dims"] == [256, 256]
+    assert actor["activation"] == critic["activation"] == "relu"
+    assert actor["obs_normalization"] and critic["obs_normalization"]
+    per_update = config.steps_per_update(resolved)
+    assert per_update == 4000 and per_update // algorithm["num_mini_batches"] == 250  # Table 1: about 256
+
+
+def test_a_task_file_overrides_its_base_and_textured_tasks_share_the_black_file():
+    assert config.resolve("cheetah-learned-kp")["env"]["vectorization"] == "async"
+    assert config.resolve("cheetah-joints")["env"]["vectorization"] == "sync"
+    assert config.config_path("walker-learned-kp-textured").name == "walker-learned-kp.toml"
+
+
+def test_runner_config_is_a_fresh_dict_each_time():
+    resolved = config.resolve("cheetah-joints")
+    first = config.runner_config(resolved)
+    first["algorithm"].pop("class_name")  # as OnPolicyRunner does
+    assert config.runner_config(resolved)["algorithm"]["class_name"] == "PPO"
+
+
+def test_missing_or_malformed_configs_name_the_problem(tmp_path):
+    with pytest.raises(config.ConfigError, match=r"no baseline config cheetah-pixels\.toml"):
+        config.resolve("cheetah-pixels")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[env\nnum_envs = 2")
+    with pytest.raises(config.ConfigError, match="not a readable TOML config"):
+        config.resolve("cheetah-joints", bad)
+    partial = tmp_path / "partial.toml"
+    partial.write_text("[env]\nnum_envs = 2\n[optimiser]\nlr = 1\n")
+    with pytest.raises(config.ConfigError, match=r"unknown section\(s\) \['optimiser'\]"):
+        config.resolve("cheetah-joints", partial)
+
+
+def test_set_overrides_parse_toml_values():
+    items = ["algorithm.learning_rate=1e-4", "env.vectorization=async", "actor.hidden_dims=[64, 64]"]
+    assert parse_overrides(items) == {
+        "algorithm": {"learning_rate": 1e-4},
+        "env": {"vectorization": "async"},
+        "actor": {"hidden_dims": [64, 64]},
+    }
+    with pytest.raises(Exception, match=r"expected SECTION\.KEY=VALUE"):
+        parse_overrides(["learning_rate"])

@@ -1,0 +1,99 @@
+import json
+import pickle
+
+import numpy as np
+import pytest
+import torch
+from rsl_rl.models import MLPModel
+from tensordict import TensorDict
+
+from kpbench.cli import main
+from kpbench.errors import KpbenchError
+from kpbench.fileio import load_torch_state
+from kpbench.rl import config
+from kpbench.rl.policy import OnnxPolicy
+from kpbench.rl.train import train
+
+from .conftest import TINY
+
+
+def test_a_two_update_run_writes_config_curve_checkpoint_policy_and_result(tiny_run):
+    out, result = tiny_run
+    assert result["env_steps"] == 64 and result["task"]["id"] == "cheetah-joints-v0" and result["seed"] == 1
+    assert [e["env_steps"] for e in result["evaluations"]] == [32, 64]
+    assert len(result["final"]["returns"]) == 2 and 0 <= result["final"]["mean"] <= 1000
+    assert json.loads((out / "result.json").read_text()) == json.loads(json.dumps(result))
+    resolved = json.loads((out / "config.json").read_text())
+    assert resolved["algorithm"]["learning_rate"] == 3e-4 and resolved["env"]["num_envs"] == 2
+    header = (out / "returns.csv").read_text().splitlines()[0]
+    assert header == "env_steps,train_return,eval_return_mean,eval_return_std"
+    assert list((out / "rsl_rl").glob("events.out.tfevents.*")) and list((out / "rsl_rl").glob("model_*.pt"))
+    assert load_torch_state(out / "checkpoint.pt", KpbenchError)["iterations"] == 2
+    timing = result["timing"]
+    assert timing["update_seconds"] > 0 and timing["env_steps_per_second"] > 0
+
+
+def test_the_onnx_policy_acts_as_the_torch_actor_does(tiny_run):
+    out, _ = tiny_run
+    policy = OnnxPolicy(out / "policy.onnx")
+    assert policy.metadata["task"]["id"] == "cheetah-joints-v0" and policy.observation_dims == 17
+    resolved = config.resolve("cheetah-joints")
+    actor_cfg = {k: v for k, v in resolved["actor"].items() if k != "class_name"}
+    observations = torch.from_numpy(np.random.default_rng(0).normal(0, 3, (32, 17)).astype(np.float32))
+    obs = TensorDict({"policy": observations}, batch_size=[32])
+    actor = MLPModel(obs, {"actor": ["policy"]}, "actor", 6, **actor_cfg)
+    actor.load_state_dict(load_torch_state(out / "checkpoint.pt", KpbenchError)["actor_state_dict"])
+    actor.eval()
+    with torch.no_grad():
+        expected = actor(obs).numpy()
+    np.testing.assert_allclose(policy(observations.numpy()), expected, atol=1e-5)
+    assert not np.allclose(expected, expected[0])  # the normalizer and MLP did something
+
+
+def test_evaluate_is_deterministic_for_a_seed_and_writes_json(tiny_run, tmp_path, capsys):
+    out, _ = tiny_run
+    reports = []
+    for name, seed in (("a", 7), ("b", 7), ("c", 8)):
+        path = tmp_path / f"{name}.json"
+        args = ["evaluate", "cheetah-joints", "--policy", str(out / "policy.onnx"), "--episodes", "2"]
+        assert main([*args, "--seed", str(seed), "--json", str(path)]) == 0
+        reports.append(json.loads(path.read_text()))
+    assert reports[0]["returns"] == reports[1]["returns"] != reports[2]["returns"]
+    assert reports[0]["trained_on"] == "cheetah-joints-v0" and len(reports[0]["policy_sha256"]) == 64
+
+
+def test_evaluate_refuses_a_policy_of_another_task_and_a_non_onnx_file(tiny_run, tmp_path, capsys):
+    out, _ = tiny_run
+    assert main(["evaluate", "cheetah-true-kp", "--policy", str(out / "policy.onnx"), "--episodes", "1"]) == 2
+    message = "takes 17-dim observations (trained on cheetah-joints-v0); cheetah-true-kp-v0 gives 36"
+    assert message in capsys.readouterr().err
+    junk = tmp_path / "junk.onnx"
+    junk.write_bytes(b"not a model")
+    assert main(["evaluate", "cheetah-joints", "--policy", str(junk)]) == 2
+    assert "not a readable ONNX policy" in capsys.readouterr().err
+
+
+def test_an_interrupted_run_resumes_from_its_checkpoint(tiny_run, tmp_path):
+    out, _ = tiny_run
+    folder = tmp_path / "resumed"
+    folder.mkdir()
+    (folder / "checkpoint.pt").write_bytes((out / "checkpoint.pt").read_bytes())
+    result = train("cheetah-joints", 96, 1, folder, overrides=TINY, progress=False)
+    assert [e["env_steps"] for e in result["evaluations"]] == [32, 64, 96]  # two from before, one new
+
+
+class _Payload:
+    def __reduce__(self):
+        return (print, ("this ran",))
+
+
+def test_a_checkpoint_holding_code_is_refused(tmp_path):
+    (tmp_path / "checkpoint.pt").write_bytes(pickle.dumps({"iterations": _Payload()}))
+    with pytest.raises(KpbenchError, match="refused or unreadable checkpoint"):
+        train("cheetah-joints", 32, 0, tmp_path, overrides=TINY, progress=False)
+
+
+def test_bad_arguments_fail_before_any_work(tmp_path):
+    with pytest.raises(KpbenchError, match=r"outside 0\.\.999999"):
+        train("cheetah-joints", 32, 10**6, tmp_path)
+    assert main(["train", "cheetah-jionts", "--steps", "10", "--out", str(tmp_path)]) == 2
