@@ -18,7 +18,15 @@ setup(
     python_requires=">=3.10",
     # The repository keeps task definitions at top level (tasks/, like dm_control/suite); they are
     # installed as kpbench.tasks so that a generic top-level name never lands in site-packages.
-    packages=["kpbench", "kpbench.datasets", "kpbench.detector", "kpbench.rl", "kpbench.tasks", "kpbench.baselines"],
+    packages=[
+        "kpbench",
+        "kpbench.datasets",
+        "kpbench.detector",
+        "kpbench.rl",
+        "kpbench.scoring",
+        "kpbench.tasks",
+        "kpbench.baselines",
+    ],
     package_dir={"kpbench": "kpbench", "kpbench.tasks": "tasks", "kpbench.baselines": "baselines"},
     # The shipped learned-kp detectors: weights (safetensors) and their model cards.
     # The reference PPO configs (baselines/*.toml) travel with the package; results and policies do not.

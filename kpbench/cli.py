@@ -411,6 +411,9 @@ def build_parser() -> argparse.ArgumentParser:
     from kpbench.rl.cli import add_commands as add_rl_commands
 
     add_rl_commands(commands)
+    from kpbench.scoring.cli import add_commands as add_scoring_commands
+
+    add_scoring_commands(commands)
     return parser
 
 

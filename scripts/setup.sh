@@ -18,6 +18,12 @@ if ! ldconfig -p 2>/dev/null | grep -q 'libEGL.so.1 '; then
   fi
 fi
 
+# The leaderboard test opens the generated page in headless Chromium (Debian's package).
+if ! command -v chromium >/dev/null && [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+  echo "installing Debian's chromium (for the leaderboard page test)"
+  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null
+fi
+
 [ -x .venv/bin/python ] || "$PYTHON" -m venv .venv
 pip_install() {
   # Some machines list local package folders that do not exist; pip warns once per package.

@@ -1,0 +1,1 @@
+"""The leaderboard: submission schema, validation, rliable metrics, ONNX re-evaluation, outputs."""

@@ -1,0 +1,120 @@
+"""From submission files to scored tracks: load and validate every file (a broken one is listed
+as rejected and never stops the others), group results by track, score each method in each track.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from kpbench import registry
+from kpbench.scoring import metrics
+from kpbench.scoring.schema import Track, track_of, validate
+
+
+@dataclass
+class Submission:
+    path: Path
+    data: dict[str, Any]
+    sha256: str
+
+    @property
+    def method(self) -> str:
+        return self.data["method"]
+
+    @property
+    def is_reference(self) -> bool:
+        return bool(self.data.get("reference"))
+
+
+@dataclass
+class Rejected:
+    path: Path
+    problems: list[str]
+
+
+@dataclass
+class Entry:
+    """One method's results in one track."""
+
+    submission: Submission
+    scores: dict[str, np.ndarray]  # task id -> normalized score per seed
+    env_steps: dict[str, int]
+    verified: dict[str, str] = field(default_factory=dict)  # task id -> verification status
+    metrics: dict[str, tuple[float, float, float]] = field(default_factory=dict)
+    improvement: tuple[float, float, float] | None = None  # P(this > reference PPO on joints)
+
+    @property
+    def all_verified(self) -> bool:
+        return bool(self.verified) and all(v == "verified" for v in self.verified.values())
+
+
+def load(paths: list[Path]) -> tuple[list[Submission], list[Rejected]]:
+    accepted, rejected = [], []
+    for path in sorted(paths):
+        try:
+            raw = path.read_bytes()
+            data = json.loads(raw)
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+            rejected.append(Rejected(path, [f"{path.name}: not readable JSON ({error})"]))
+            continue
+        problems = validate(data, path.name)
+        if problems:
+            rejected.append(Rejected(path, problems))
+        else:
+            accepted.append(Submission(path, data, hashlib.sha256(raw).hexdigest()))
+    return accepted, rejected
+
+
+def _joints_twin(task_id: str) -> str:
+    task = registry.spec(task_id)
+    return task.id.replace(f"{task.domain}-{task.observation}", f"{task.domain}-joints", 1)
+
+
+def score(
+    submissions: list[Submission], verification: dict[str, dict[str, str]], reps: int = metrics.BOOTSTRAP_REPS
+) -> dict[Track, list[Entry]]:
+    """Tracks -> entries sorted by IQM (best first). ``verification``: submission sha256 -> task
+    id -> status. The probability of improvement compares each entry with the reference PPO
+    (the submission marked ``"reference": true``) on the joints twins of its tasks, same track budget."""
+    tracks: dict[Track, dict[str, Entry]] = {}
+    for submission in submissions:
+        for task_id, result in submission.data["results"].items():
+            task = registry.spec(task_id)
+            track = track_of(task, result["env_steps"])
+            entry = tracks.setdefault(track, {}).setdefault(submission.sha256, Entry(submission, {}, {}))
+            entry.scores[task.id] = metrics.normalize([s["return"] for s in result["seeds"]])
+            entry.env_steps[task.id] = result["env_steps"]
+            entry.verified[task.id] = verification.get(submission.sha256, {}).get(task.id, "not verified")
+    reference = next((s for s in submissions if s.is_reference), None)
+    board: dict[Track, list[Entry]] = {}
+    for track in sorted(tracks, key=lambda t: (t.family != "black", t.observation, t.family, t.budget)):
+        entries = list(tracks[track].values())
+        for entry in entries:
+            tasks = sorted(entry.scores)
+            entry.metrics = metrics.aggregate([entry.scores[t] for t in tasks], reps=reps)
+            entry.improvement = _improvement(entry, tasks, reference, track, reps)
+        board[track] = sorted(entries, key=lambda e: (-e.metrics["IQM"][0], e.submission.method))
+    return board
+
+
+def _improvement(entry: Entry, tasks: list[str], reference: Submission | None, track: Track, reps: int):
+    if reference is None:
+        return None
+    pairs = []
+    for task_id in tasks:
+        twin = reference.data["results"].get(_joints_twin(task_id))
+        if (
+            twin is not None
+            and track_of(registry.spec(_joints_twin(task_id)), twin["env_steps"]).budget == track.budget
+        ):
+            pairs.append((entry.scores[task_id], metrics.normalize([s["return"] for s in twin["seeds"]])))
+    if not pairs:
+        return None
+    x, y = [p[0] for p in pairs], [p[1] for p in pairs]
+    return metrics.bootstrap_interval(metrics.probability_of_improvement, x, y, reps=reps)

@@ -1,0 +1,58 @@
+"""The reference baselines as leaderboard submissions, made from ``baselines/results/*.json``:
+one submission at each budget the runs were evaluated at (every seed's evaluation at that many
+env steps; with rsl-rl's fixed learning rate a 1M-step run at 300k is exactly a 300k-step run).
+Only the final budget has ONNX policies, so only it can be verified."""
+
+from __future__ import annotations
+
+import json
+import os
+from collections import defaultdict
+from pathlib import Path
+
+from kpbench.fileio import atomic_path
+from kpbench.scoring.schema import SCHEMA_VERSION
+
+METHOD = "PPO (rsl-rl, the study's Table 1)"
+
+
+def submission(results: str | os.PathLike, out: str | os.PathLike, budget: int | None = None) -> dict:
+    """Writes the reference submission for ``budget`` env steps (default: each task's final
+    budget, with policies) to ``out``; policy paths are relative to ``out``'s folder."""
+    out = Path(out)
+    runs: dict[str, list[dict]] = defaultdict(list)
+    for path in sorted(Path(results).glob("*.json")):
+        result = json.loads(path.read_text())
+        runs[result["task"]["id"]].append({**result, "_path": path})
+    entries = {}
+    for task_id, task_runs in sorted(runs.items()):
+        steps = budget or min(r["env_steps"] for r in task_runs)
+        seeds = []
+        for r in sorted(task_runs, key=lambda r: r["seed"]):
+            at = next((e for e in r["evaluations"] if e["env_steps"] == steps), None)
+            if at is None:
+                continue
+            entry = {"seed": r["seed"], "return": round(at["mean"], 3)}
+            entry["curve"] = [
+                [e["env_steps"], round(e["mean"], 3)] for e in r["evaluations"] if e["env_steps"] <= steps
+            ]
+            if steps == r["env_steps"]:
+                policy = (r["_path"].parent / r["policy"]).resolve()
+                entry["policy"] = os.path.relpath(policy, out.parent.resolve())
+            seeds.append(entry)
+        if seeds:
+            entries[task_id] = {"env_steps": steps, "seeds": seeds}
+    data = {
+        "schema_version": SCHEMA_VERSION,
+        "method": METHOD if budget is None else f"{METHOD} @ {budget:,} steps",
+        "authors": ["kpbench maintainers"],
+        "code_url": "https://github.com/kpbench/kpbench",
+        "description": "kpbench's reference baselines: rsl-rl-lib's OnPolicyRunner with baselines/ppo.toml "
+        "(lr 3e-4, gamma 0.99, 2x256 ReLU, 4,000 steps per update, clip 0.2, entropy 1e-4, observation "
+        "normalization); evaluation return = mean of 10 deterministic episodes per training seed.",
+        "reference": budget is None,
+        "results": entries,
+    }
+    with atomic_path(out) as temporary:
+        temporary.write_text(json.dumps(data, indent=2) + "\n")
+    return data

@@ -1,0 +1,78 @@
+"""``kpbench score --verify``: re-run submitted ONNX policies (onnxruntime; nothing unpickled) on
+held-out evaluation seeds, and mark a result verified only when every seed has a policy whose
+re-evaluated mean return lies within ``TOLERANCE`` of the claimed return.
+
+Held-out seeds start at ``VERIFY_SEED``, above the seeds kpbench trains on (< 10^9) and
+evaluates on during training (10^9 + i), so a policy is never checked on an episode it was
+selected on. Outcomes are kept in ``verification.json`` beside the leaderboard, keyed by the
+submission file's sha256: a later ``kpbench score`` without ``--verify`` keeps the marks of
+unchanged files, and an edited file loses them.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from kpbench.errors import KpbenchError
+from kpbench.fileio import atomic_path
+from kpbench.scoring.board import Submission
+
+VERIFY_SEED = 2_000_000_000
+TOLERANCE = 50.0  # return points (5 normalized points); episode-to-episode spread is ~10-30
+VERIFICATION_FILE = "verification.json"
+
+
+def verify_result(submission: Submission, task_id: str, episodes: int) -> tuple[str, list[dict]]:
+    """("verified" | "failed: <why>" | "no policies", per-seed details)."""
+    from kpbench.rl.evaluate import evaluate_onnx
+
+    seeds = submission.data["results"][task_id]["seeds"]
+    if not all("policy" in s for s in seeds):
+        return "no policies", []
+    details, failures = [], []
+    for entry in seeds:
+        path = (submission.path.parent / entry["policy"]).resolve()
+        try:
+            report = evaluate_onnx(task_id, str(path), episodes, VERIFY_SEED)
+        except (KpbenchError, ValueError, OSError) as error:
+            failures.append(f"seed {entry['seed']}: {error}")
+            details.append({"seed": entry["seed"], "claimed": entry["return"], "error": str(error)})
+            continue
+        gap = abs(report["mean"] - entry["return"])
+        details.append({"seed": entry["seed"], "claimed": entry["return"], "reevaluated": round(report["mean"], 2)})
+        if gap > TOLERANCE:
+            failures.append(f"seed {entry['seed']} claims {entry['return']:.1f}, re-evaluated {report['mean']:.1f}")
+    status = "verified" if not failures else "failed: " + "; ".join(failures)
+    return status, details
+
+
+def load_cache(out: Path) -> dict:
+    path = out / VERIFICATION_FILE
+    return json.loads(path.read_text()) if path.is_file() else {}
+
+
+def verify(submissions: list[Submission], out: Path, episodes: int = 10, log=print) -> dict:
+    """Re-evaluates every result with policies; returns and writes the updated cache."""
+    cache = load_cache(out)
+    for submission in submissions:
+        record = {}
+        for task_id in submission.data["results"]:
+            status, details = verify_result(submission, task_id, episodes)
+            log(f"verify {submission.path.name} {task_id}: {status}")
+            record[task_id] = {
+                "status": status,
+                "details": details,
+                "episodes": episodes,
+                "seed": VERIFY_SEED,
+                "tolerance": TOLERANCE,
+            }
+        cache[submission.sha256] = {"file": submission.path.name, "results": record}
+    with atomic_path(out / VERIFICATION_FILE) as temporary:
+        temporary.write_text(json.dumps(cache, indent=2, sort_keys=True))
+    return cache
+
+
+def statuses(cache: dict) -> dict[str, dict[str, str]]:
+    """sha256 -> task id -> status (what ``board.score`` reads)."""
+    return {sha: {t: r["status"] for t, r in entry["results"].items()} for sha, entry in cache.items()}

@@ -1,0 +1,31 @@
+import json
+
+import pytest
+
+
+def submission(method="PPO", results=None, steps=1_000_000, **extra) -> dict:
+    """A valid submission: ``results`` maps task ids to per-seed returns."""
+    results = results or {"cheetah-joints-v0": [500.0, 520.0, 480.0], "walker-joints-v0": [700.0, 650.0, 800.0]}
+    return {
+        "schema_version": 1,
+        "method": method,
+        "authors": ["A. Author"],
+        "code_url": "https://example.org/code",
+        "description": "synthetic",
+        "results": {
+            task: {"env_steps": steps, "seeds": [{"seed": i, "return": r} for i, r in enumerate(returns)]}
+            for task, returns in results.items()
+        },
+        **extra,
+    }
+
+
+@pytest.fixture
+def write(tmp_path):
+    def write(name: str, data) -> object:
+        path = tmp_path / "submissions" / name
+        path.parent.mkdir(exist_ok=True)
+        path.write_text(data if isinstance(data, str) else json.dumps(data))
+        return path
+
+    return write

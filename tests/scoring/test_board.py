@@ -1,0 +1,70 @@
+import hashlib
+
+import numpy as np
+import pytest
+
+from kpbench.cli import main
+from kpbench.scoring import board, metrics
+
+from .conftest import submission
+
+
+def _digests(folder):
+    return {
+        p.relative_to(folder): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file()
+    }
+
+
+def test_scores_tracks_sorted_by_iqm_with_the_probability_of_improvement(write):
+    reference = write("ppo.json", submission("PPO", reference=True))
+    better = write(
+        "better.json",
+        submission("Better", {"cheetah-joints-v0": [800.0, 850, 900], "walker-joints-v0": [900.0, 950, 920]}),
+    )
+    learned = write("kp.json", submission("KP", {"cheetah-learned-kp-v0": [300.0, 400, 500]}))
+    accepted, rejected = board.load([reference, better, learned])
+    assert not rejected
+    scored = board.score(accepted, {}, reps=200)
+    tracks = {track.name: entries for track, entries in scored.items()}
+    assert list(tracks) == ["joints · black · 1M", "learned-kp · black · 1M"]
+    joints = tracks["joints · black · 1M"]
+    assert [e.submission.method for e in joints] == ["Better", "PPO"]
+    expected = metrics.iqm([metrics.normalize([800, 850, 900]), metrics.normalize([900, 950, 920])])
+    assert joints[0].metrics["IQM"][0] == pytest.approx(expected)
+    assert joints[0].improvement[0] == 1.0 and joints[1].improvement[0] == 0.5  # vs itself: a coin flip
+    kp = tracks["learned-kp · black · 1M"][0]
+    # against the reference's cheetah-joints runs (50, 52, 48): of 9 pairs, 50 > 48 wins, 50 = 50 ties
+    assert kp.improvement[0] == pytest.approx(1.5 / 9) and np.allclose(kp.scores["cheetah-learned-kp-v0"], [30, 40, 50])
+
+
+def test_a_broken_submission_is_listed_and_never_stops_the_others(write, tmp_path, capsys):
+    write("good.json", submission("Good"))
+    write("broken.json", "{not json")
+    write("invalid.json", submission("Invalid", {"walker-joints-v0": [1.0, 2.0]}))
+    out = tmp_path / "submissions" / ".."
+    assert main(["score", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "rejected: broken.json: not readable JSON" in err
+    assert "rejected: invalid.json: results.walker-joints-v0.seeds: 2 seed(s)" in err
+    assert "2 submission(s) rejected" in err
+    readme = (tmp_path / "README.md").read_text()
+    assert "| 1 | Good |" in readme and "`broken.json`" in readme and "`invalid.json`" in readme
+
+
+def test_the_same_submissions_give_byte_identical_outputs(write, tmp_path):
+    write("a.json", submission("A", reference=True))
+    write("b.json", submission("B", {"cheetah-true-kp-v0": [100.0, 200, 300, 400, 500]}))
+    assert main(["score", "--out", str(tmp_path)]) == 0
+    first = _digests(tmp_path)
+    assert main(["score", "--out", str(tmp_path)]) == 0
+    assert _digests(tmp_path) == first
+    names = {str(p) for p in first}
+    assert {
+        "README.md",
+        "index.html",
+        "plots/joints-black-1M-intervals.png",
+        "plots/joints-black-1M-intervals.svg",
+    } <= names
+    assert "plots/true-kp-black-1M-tasks.svg" in names

@@ -1,0 +1,117 @@
+import copy
+
+import pytest
+
+from kpbench import registry
+from kpbench.scoring.schema import validate
+
+from .conftest import submission
+
+
+def test_a_valid_submission_has_no_problems():
+    assert validate(submission(), "ok.json") == []
+
+
+def _with(change) -> dict:
+    data = copy.deepcopy(submission())
+    change(data)
+    return data
+
+
+CASES = {
+    "unknown task id": (
+        lambda d: d["results"].update({"cheetah-jionts-v0": d["results"]["cheetah-joints-v0"]}),
+        "results.cheetah-jionts-v0.task: unknown task id (unknown kpbench task id 'cheetah-jionts-v0': did you mean",
+    ),
+    "unversioned id": (
+        lambda d: d["results"].update({"walker-true-kp": d["results"].pop("walker-joints-v0")}),
+        "results.walker-true-kp.task: give the versioned id, walker-true-kp-v0",
+    ),
+    "return above 1000": (
+        lambda d: d["results"]["cheetah-joints-v0"]["seeds"][1].update({"return": 1200.0}),
+        "results.cheetah-joints-v0.seeds[1].return: 1200.0 is outside [0, 1000]",
+    ),
+    "negative return": (
+        lambda d: d["results"]["cheetah-joints-v0"]["seeds"][0].update({"return": -3}),
+        "seeds[0].return: -3 is outside [0, 1000]",
+    ),
+    "NaN": (
+        lambda d: d["results"]["walker-joints-v0"]["seeds"][2].update({"return": float("nan")}),
+        "seeds[2].return: is NaN",
+    ),
+    "too few seeds": (
+        lambda d: d["results"]["walker-joints-v0"]["seeds"].pop(),
+        "results.walker-joints-v0.seeds: 2 seed(s); at least 3 are required",
+    ),
+    "duplicate seeds": (
+        lambda d: d["results"]["walker-joints-v0"]["seeds"][2].update({"seed": 0}),
+        "seeds[2].seed: duplicate seed 0",
+    ),
+    "budget above the track limit": (
+        lambda d: d["results"]["cheetah-joints-v0"].update({"env_steps": 5_000_000}),
+        "results.cheetah-joints-v0.env_steps: 5,000,000 is above the largest track's limit (1,000,000)",
+    ),
+    "missing field": (lambda d: d.pop("authors"), "bad.json: authors: missing field"),
+    "missing return": (
+        lambda d: d["results"]["cheetah-joints-v0"]["seeds"][0].pop("return"),
+        "seeds[0].return: missing",
+    ),
+    "wrong type": (lambda d: d.update({"method": 7}), "bad.json: method: must be a string, got int"),
+    "wrong type of return": (
+        lambda d: d["results"]["cheetah-joints-v0"]["seeds"][0].update({"return": "high"}),
+        "seeds[0].return: must be a number, got 'high'",
+    ),
+    "schema version": (lambda d: d.update({"schema_version": 2}), "schema_version: is 2; this scorer reads version 1"),
+    "generalization without trained_on": (
+        lambda d: d["results"].update({"walker-learned-kp-textured-heldout-v0": d["results"]["walker-joints-v0"]}),
+        "trained_on: generalization results must be trained on walker-learned-kp-textured-v0, got None",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_each_kind_of_malformed_submission_gets_its_message(case):
+    change, message = CASES[case]
+    problems = validate(_with(change), "bad.json")
+    assert any(message in p for p in problems), problems
+    assert all(p.startswith("bad.json: ") for p in problems)
+
+
+def test_all_problems_are_reported_at_once():
+    def break_many(d):
+        d.pop("code_url")
+        d["results"]["cheetah-joints-v0"]["seeds"][0]["return"] = 2000
+        d["results"]["walker-joints-v0"]["seeds"] = d["results"]["walker-joints-v0"]["seeds"][:1]
+
+    problems = validate(_with(break_many), "bad.json")
+    assert len(problems) == 3, problems
+
+
+def test_a_task_version_that_is_not_current_is_rejected(monkeypatch):
+    monkeypatch.setitem(registry.VERSIONS, 1, registry.VERSIONS[0])
+    registry.rebuild()
+    try:
+        problems = validate(submission(), "old.json")
+        assert (
+            "old.json: results.cheetah-joints-v0.task: version 0 is not current; re-run on cheetah-joints-v1"
+            in problems
+        )
+    finally:
+        monkeypatch.delitem(registry.VERSIONS, 1)
+        registry.rebuild()
+
+
+def test_not_an_object():
+    assert validate([1, 2], "list.json") == ["list.json: not a JSON object; see leaderboard/example_submission.json"]
+
+
+def test_the_documented_example_is_valid_and_the_json_schema_names_the_same_version():
+    import json
+    from pathlib import Path
+
+    from kpbench.scoring.schema import SCHEMA_VERSION
+
+    folder = Path(__file__).resolve().parents[2] / "leaderboard"
+    assert validate(json.loads((folder / "example_submission.json").read_text()), "example.json") == []
+    schema = json.loads((folder / "submission.schema.json").read_text())
+    assert schema["properties"]["schema_version"]["const"] == SCHEMA_VERSION
