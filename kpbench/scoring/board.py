@@ -81,7 +81,7 @@ def score(
 ) -> dict[Track, list[Entry]]:
     """Tracks -> entries sorted by IQM (best first). ``verification``: submission sha256 -> task
     id -> status. The probability of improvement compares each entry with the reference PPO
-    (the submission marked ``"reference": true``) on the joints twins of its tasks, same track budget."""
+    (submissions marked ``"reference": true``) on the joints twins of its tasks, same budget track."""
     tracks: dict[Track, dict[str, Entry]] = {}
     for submission in submissions:
         for task_id, result in submission.data["results"].items():
@@ -91,28 +91,28 @@ def score(
             entry.scores[task.id] = metrics.normalize([s["return"] for s in result["seeds"]])
             entry.env_steps[task.id] = result["env_steps"]
             entry.verified[task.id] = verification.get(submission.sha256, {}).get(task.id, "not verified")
-    reference = next((s for s in submissions if s.is_reference), None)
+    references = [s for s in submissions if s.is_reference]
     board: dict[Track, list[Entry]] = {}
     for track in sorted(tracks, key=lambda t: (t.family != "black", t.observation, t.family, t.budget)):
         entries = list(tracks[track].values())
         for entry in entries:
             tasks = sorted(entry.scores)
             entry.metrics = metrics.aggregate([entry.scores[t] for t in tasks], reps=reps)
-            entry.improvement = _improvement(entry, tasks, reference, track, reps)
+            entry.improvement = _improvement(entry, tasks, references, track, reps)
         board[track] = sorted(entries, key=lambda e: (-e.metrics["IQM"][0], e.submission.method))
     return board
 
 
-def _improvement(entry: Entry, tasks: list[str], reference: Submission | None, track: Track, reps: int):
-    if reference is None:
-        return None
+def _improvement(entry: Entry, tasks: list[str], references: list[Submission], track: Track, reps: int):
+    """P(entry > reference PPO on joints), over the tasks whose joints twin a reference submission
+    has in the same budget track."""
     pairs = []
     for task_id in tasks:
-        twin = reference.data["results"].get(_joints_twin(task_id))
-        if (
-            twin is not None
-            and track_of(registry.spec(_joints_twin(task_id)), twin["env_steps"]).budget == track.budget
-        ):
+        twin_id = _joints_twin(task_id)
+        twins = [r.data["results"][twin_id] for r in references if twin_id in r.data["results"]]
+        same_budget = [t for t in twins if track_of(registry.spec(twin_id), t["env_steps"]).budget == track.budget]
+        if same_budget:
+            twin = same_budget[0]
             pairs.append((entry.scores[task_id], metrics.normalize([s["return"] for s in twin["seeds"]])))
     if not pairs:
         return None

@@ -1,7 +1,10 @@
-"""The reference baselines as leaderboard submissions, made from ``baselines/results/*.json``:
-one submission at each budget the runs were evaluated at (every seed's evaluation at that many
-env steps; with rsl-rl's fixed learning rate a 1M-step run at 300k is exactly a 300k-step run).
-Only the final budget has ONNX policies, so only it can be verified."""
+"""The reference baselines as leaderboard submissions, made from ``baselines/results/*.json``.
+
+By default each task at its final budget, with the ONNX policies (so it can be verified). With
+``budget``, the tasks whose runs went further, taken at their evaluation at ``budget`` env steps:
+with a fixed learning rate and nothing else tied to the run length, a 1M-step run's policy at 300k
+is what a 300k-step run with the same seed would have produced. These have no policies (only
+final ones are kept), and let shorter-budget entries be compared with PPO at their own budget."""
 
 from __future__ import annotations
 
@@ -26,7 +29,10 @@ def submission(results: str | os.PathLike, out: str | os.PathLike, budget: int |
         runs[result["task"]["id"]].append({**result, "_path": path})
     entries = {}
     for task_id, task_runs in sorted(runs.items()):
-        steps = budget or min(r["env_steps"] for r in task_runs)
+        final = min(r["env_steps"] for r in task_runs)
+        if budget is not None and final <= budget:
+            continue  # the default submission has it at its own budget
+        steps = budget or final
         seeds = []
         for r in sorted(task_runs, key=lambda r: r["seed"]):
             at = next((e for e in r["evaluations"] if e["env_steps"] == steps), None)
@@ -50,7 +56,7 @@ def submission(results: str | os.PathLike, out: str | os.PathLike, budget: int |
         "description": "kpbench's reference baselines: rsl-rl-lib's OnPolicyRunner with baselines/ppo.toml "
         "(lr 3e-4, gamma 0.99, 2x256 ReLU, 4,000 steps per update, clip 0.2, entropy 1e-4, observation "
         "normalization); evaluation return = mean of 10 deterministic episodes per training seed.",
-        "reference": budget is None,
+        "reference": True,
         "results": entries,
     }
     with atomic_path(out) as temporary:

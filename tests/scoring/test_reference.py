@@ -1,0 +1,34 @@
+import json
+
+from kpbench.scoring.reference import submission
+from kpbench.scoring.schema import validate
+
+
+def _results(folder, task, steps, means):
+    folder.mkdir(parents=True, exist_ok=True)
+    for seed, (early, final) in enumerate(means):
+        evaluations = [{"env_steps": 300_000, "mean": early}, {"env_steps": steps, "mean": final}]
+        data = {"task": {"id": task}, "seed": seed, "env_steps": steps, "evaluations": evaluations}
+        (folder / f"{task}-seed{seed}.json").write_text(
+            json.dumps({**data, "policy": f"../policies/{task}-{seed}.onnx"})
+        )
+
+
+def test_the_reference_submission_at_final_and_at_a_shorter_budget(tmp_path):
+    results = tmp_path / "baselines" / "results"
+    _results(results, "cheetah-joints-v0", 1_000_000, [(100, 500), (120, 520), (90, 480)])
+    _results(results, "cheetah-learned-kp-v0", 300_000, [(200, 200), (210, 210), (190, 190)])
+    out = tmp_path / "leaderboard" / "submissions" / "ppo.json"
+    final = submission(results, out)
+    assert validate(final, "ppo.json") == [] and final["reference"]
+    joints = final["results"]["cheetah-joints-v0"]
+    assert joints["env_steps"] == 1_000_000 and [s["return"] for s in joints["seeds"]] == [500, 520, 480]
+    assert joints["seeds"][0]["policy"] == "../../baselines/policies/cheetah-joints-v0-0.onnx"
+    assert (out.parent / joints["seeds"][0]["policy"]).resolve() == (
+        results.parent / "policies" / "cheetah-joints-v0-0.onnx"
+    )
+    early = submission(results, tmp_path / "early.json", budget=300_000)
+    assert list(early["results"]) == ["cheetah-joints-v0"]  # learned-kp is in the final one already
+    assert [s["return"] for s in early["results"]["cheetah-joints-v0"]["seeds"]] == [100, 120, 90]
+    assert all("policy" not in s for s in early["results"]["cheetah-joints-v0"]["seeds"])
+    assert validate(early, "early.json") == []
