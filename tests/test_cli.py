@@ -1,3 +1,4 @@
+import argparse
 import json
 import subprocess
 import sys
@@ -9,25 +10,24 @@ import pytest
 import kpbench
 from kpbench import cli, media
 
-COMMANDS = [
-    "list",
-    "info",
-    "render",
-    "bench",
-    "data",
-    "detector",
-    "detector train",
-    "detector eval",
-    "detector video",
-    "detector bench",
-]
+
+def _commands(parser: argparse.ArgumentParser, prefix: tuple[str, ...] = ()):
+    """Every (sub)command the parser has, so that a new one cannot miss its --help test."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                yield [*prefix, name]
+                yield from _commands(sub, (*prefix, name))
+
+
+COMMANDS = list(_commands(cli.build_parser()))
 
 
 def kpbench_cli(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "kpbench.cli", *args], capture_output=True, text=True, timeout=300)
 
 
-@pytest.mark.parametrize("command", [[], *(c.split() for c in COMMANDS)])
+@pytest.mark.parametrize("command", [[], *COMMANDS], ids=lambda c: " ".join(c) or "kpbench")
 def test_help_on_every_command(command, capsys):
     with pytest.raises(SystemExit) as exit_info:
         cli.main([*command, "--help"])

@@ -14,7 +14,7 @@ from collections import defaultdict
 from pathlib import Path
 
 from kpbench.fileio import atomic_path
-from kpbench.scoring.schema import SCHEMA_VERSION
+from kpbench.scoring.schema import MIN_SEEDS, SCHEMA_VERSION
 
 METHOD = "PPO (rsl-rl, the study's Table 1)"
 
@@ -46,7 +46,7 @@ def submission(results: str | os.PathLike, out: str | os.PathLike, budget: int |
                 policy = (r["_path"].parent / r["policy"]).resolve()
                 entry["policy"] = os.path.relpath(policy, out.parent.resolve())
             seeds.append(entry)
-        if seeds:
+        if len(seeds) >= MIN_SEEDS:  # a task still short of seeds waits for its runs
             entries[task_id] = {"env_steps": steps, "seeds": seeds}
     data = {
         "schema_version": SCHEMA_VERSION,

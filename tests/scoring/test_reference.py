@@ -18,9 +18,11 @@ def test_the_reference_submission_at_final_and_at_a_shorter_budget(tmp_path):
     results = tmp_path / "baselines" / "results"
     _results(results, "cheetah-joints-v0", 1_000_000, [(100, 500), (120, 520), (90, 480)])
     _results(results, "cheetah-learned-kp-v0", 300_000, [(200, 200), (210, 210), (190, 190)])
+    _results(results, "walker-joints-v0", 1_000_000, [(100, 700), (100, 800)])  # 2 seeds: not yet
     out = tmp_path / "leaderboard" / "submissions" / "ppo.json"
     final = submission(results, out)
     assert validate(final, "ppo.json") == [] and final["reference"]
+    assert sorted(final["results"]) == ["cheetah-joints-v0", "cheetah-learned-kp-v0"]
     joints = final["results"]["cheetah-joints-v0"]
     assert joints["env_steps"] == 1_000_000 and [s["return"] for s in joints["seeds"]] == [500, 520, 480]
     assert joints["seeds"][0]["policy"] == "../../baselines/policies/cheetah-joints-v0-0.onnx"
