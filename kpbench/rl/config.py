@@ -51,11 +51,12 @@ def _read(path: Path) -> dict[str, Any]:
         raise ConfigError(f"{path}: not a readable TOML config ({error})") from None
 
 
-def _merge(base: dict, override: dict) -> dict:
+def merge(base: dict, override: dict) -> dict:
+    """``override`` over ``base``, section by section (neither is changed)."""
     merged = copy.deepcopy(base)
     for key, value in override.items():
         if isinstance(value, dict) and isinstance(merged.get(key), dict):
-            merged[key] = _merge(merged[key], value)
+            merged[key] = merge(merged[key], value)
         else:
             merged[key] = copy.deepcopy(value)
     return merged
@@ -69,7 +70,7 @@ def resolve(task_id: str, path: str | os.PathLike | None = None) -> dict[str, An
     config: dict[str, Any] = {}
     if "base" in own:
         config = _read(path.parent / own.pop("base"))
-    config = _merge(config, own)
+    config = merge(config, own)
     unknown = sorted(set(config) - set(SECTIONS) - {"task"})
     missing = [section for section in SECTIONS if section not in config]
     if unknown or missing:
@@ -79,6 +80,23 @@ def resolve(task_id: str, path: str | os.PathLike | None = None) -> dict[str, An
     config["task"] = registry.spec(task_id).id
     config["source"] = str(path)
     return config
+
+
+def override(config: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
+    """``config`` with ``overrides`` (``--set`` values) applied; a key the config does not have is
+    refused, so a typo cannot reach rsl-rl as an unknown keyword."""
+
+    def check(node: dict, changes: dict, prefix: str) -> None:
+        for key, value in changes.items():
+            name = f"{prefix}{key}"
+            if key not in node:
+                known = ", ".join(f"{prefix}{k}" for k in sorted(node))
+                raise ConfigError(f"--set {name}: no such key; known here: {known}")
+            if isinstance(value, dict) and isinstance(node[key], dict):
+                check(node[key], value, f"{name}.")
+
+    check(config, overrides, "")
+    return merge(config, overrides)
 
 
 def runner_config(config: dict[str, Any]) -> dict[str, Any]:

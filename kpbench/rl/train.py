@@ -101,7 +101,7 @@ def train(
         raise KpbenchError(f"seed {seed} is outside 0..{MAX_TRAINING_SEED}; evaluation seeds start above it")
     if steps <= 0:
         raise KpbenchError(f"--steps must be positive, got {steps}")
-    config = configs._merge(configs.resolve(task_id, config_file), overrides or {})
+    config = configs.override(configs.resolve(task_id, config_file), overrides or {})
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     per_update = configs.steps_per_update(config)

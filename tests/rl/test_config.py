@@ -52,3 +52,12 @@ def test_set_overrides_parse_toml_values():
     }
     with pytest.raises(Exception, match=r"expected SECTION\.KEY=VALUE"):
         parse_overrides(["learning_rate"])
+
+
+def test_an_override_of_a_key_the_config_lacks_is_refused():
+    resolved = config.resolve("cheetah-joints")
+    assert config.override(resolved, {"algorithm": {"learning_rate": 1e-4}})["algorithm"]["learning_rate"] == 1e-4
+    with pytest.raises(
+        config.ConfigError, match=r"--set algorithm\.learnig_rate: no such key; known here: .*learning_rate"
+    ):
+        config.override(resolved, {"algorithm": {"learnig_rate": 1e-4}})
