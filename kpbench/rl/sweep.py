@@ -10,9 +10,9 @@ the layout, result.json last, so a cluster needs no shared filesystem.
 
 from __future__ import annotations
 
-import concurrent.futures
 import multiprocessing
 import os
+import signal
 import tempfile
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -69,6 +69,14 @@ def _train_one(run: Run, steps: int, folder: str, config_file: str | None, overr
     return train(run.task, steps, run.seed, folder, config_file, overrides, progress=False)
 
 
+def _train_job(job: tuple) -> tuple[Run, dict]:
+    return job[0], _train_one(*job)
+
+
+def _exit_on_sigterm(signum, frame) -> None:
+    raise SystemExit(128 + signum)
+
+
 def _train_on_ray_node(
     run: Run, steps: int, config_file: str | None, overrides: dict, threads: int
 ) -> dict[str, bytes]:
@@ -105,16 +113,21 @@ def sweep(
     if ray_address is not None:
         _sweep_on_ray(todo, steps, out, ray_address, config_file, overrides, log)
         return todo
-    context = multiprocessing.get_context("spawn")  # no inherited GL contexts or torch threads
-    with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-        futures = {
-            pool.submit(_train_one, run, steps, str(run.folder(out)), config_file, overrides, threads): run
-            for run in todo
-        }
-        for future in concurrent.futures.as_completed(futures):
-            run = futures[future]
-            result = future.result()
+    jobs = [(run, steps, str(run.folder(out)), config_file, overrides, threads) for run in todo]
+    # spawn: no inherited GL contexts or torch threads. A SIGTERM to the sweep ends its workers too
+    # (each run resumes from its checkpoint next time); Ctrl-C reaches them through the terminal.
+    pool = multiprocessing.get_context("spawn").Pool(workers, maxtasksperchild=1)
+    previous = signal.signal(signal.SIGTERM, _exit_on_sigterm)
+    try:
+        for run, result in pool.imap_unordered(_train_job, jobs):
             log(f"done {run.task} seed {run.seed}: return {result['final']['mean']:.1f} -> {run.folder(out)}")
+        pool.close()
+    except BaseException:
+        pool.terminate()
+        raise
+    finally:
+        pool.join()
+        signal.signal(signal.SIGTERM, previous)
     return todo
 
 
