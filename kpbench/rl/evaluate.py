@@ -36,17 +36,6 @@ def run_episodes(envs, policy: Policy, seed: int) -> np.ndarray:
     return returns
 
 
-def episode_returns(
-    task_id: str, policy: Policy, episodes: int = 10, seed: int = EVALUATION_SEED, vectorization: str = "sync", **kwargs
-) -> np.ndarray:
-    """``run_episodes`` in a vector env of ``episodes`` copies of ``task_id``, made and closed here."""
-    envs = make_vec(task_id, episodes, vectorization, **kwargs)
-    try:
-        return run_episodes(envs, policy, seed)
-    finally:
-        envs.close()
-
-
 def summary(returns: np.ndarray) -> dict[str, Any]:
     return {
         "returns": [round(float(r), 3) for r in returns],

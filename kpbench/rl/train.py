@@ -148,7 +148,7 @@ def train(
             done += chunk
             returns = run_episodes(evaluation_envs, _actor_policy(runner.get_inference_policy()), EVALUATION_SEED)
             evaluation = {"env_steps": done * per_update, **summary(returns)}
-            evaluation["train_return"] = float(np.mean(since_evaluation)) if since_evaluation else float("nan")
+            evaluation["train_return"] = float(np.mean(since_evaluation)) if since_evaluation else None
             since_evaluation.clear()
             state["evaluations"].append(evaluation)
             writer.add_scalar("Eval/mean_return", evaluation["mean"], evaluation["env_steps"])
@@ -218,4 +218,5 @@ def _write_csv(path: Path, evaluations: list[dict]) -> None:
         rows = csv.writer(handle)
         rows.writerow(["env_steps", "train_return", "eval_return_mean", "eval_return_std"])
         for e in evaluations:
-            rows.writerow([e["env_steps"], f"{e['train_return']:.2f}", f"{e['mean']:.2f}", f"{e['std']:.2f}"])
+            train_return = "" if e["train_return"] is None else f"{e['train_return']:.2f}"
+            rows.writerow([e["env_steps"], train_return, f"{e['mean']:.2f}", f"{e['std']:.2f}"])
