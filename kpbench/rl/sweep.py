@@ -10,6 +10,7 @@ the layout, result.json last, so a cluster needs no shared filesystem.
 
 from __future__ import annotations
 
+import concurrent.futures
 import multiprocessing
 import os
 import signal
@@ -69,10 +70,6 @@ def _train_one(run: Run, steps: int, folder: str, config_file: str | None, overr
     return train(run.task, steps, run.seed, folder, config_file, overrides, progress=False)
 
 
-def _train_job(job: tuple) -> tuple[Run, dict]:
-    return job[0], _train_one(*job)
-
-
 def _exit_on_sigterm(signum, frame) -> None:
     raise SystemExit(128 + signum)
 
@@ -113,21 +110,27 @@ def sweep(
     if ray_address is not None:
         _sweep_on_ray(todo, steps, out, ray_address, config_file, overrides, log)
         return todo
-    jobs = [(run, steps, str(run.folder(out)), config_file, overrides, threads) for run in todo]
-    # spawn: no inherited GL contexts or torch threads. A SIGTERM to the sweep ends its workers too
-    # (each run resumes from its checkpoint next time); Ctrl-C reaches them through the terminal.
-    pool = multiprocessing.get_context("spawn").Pool(workers, maxtasksperchild=1)
-    previous = signal.signal(signal.SIGTERM, _exit_on_sigterm)
-    try:
-        for run, result in pool.imap_unordered(_train_job, jobs):
-            log(f"done {run.task} seed {run.seed}: return {result['final']['mean']:.1f} -> {run.folder(out)}")
-        pool.close()
-    except BaseException:
-        pool.terminate()
-        raise
-    finally:
-        pool.join()
-        signal.signal(signal.SIGTERM, previous)
+    # spawn: no inherited GL contexts or torch threads. Not multiprocessing.Pool: its workers are
+    # daemons, which may not start the async env workers a learned-kp run needs.
+    context = multiprocessing.get_context("spawn")
+    with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+        futures = {
+            pool.submit(_train_one, run, steps, str(run.folder(out)), config_file, overrides, threads): run
+            for run in todo
+        }
+        previous = signal.signal(signal.SIGTERM, _exit_on_sigterm)
+        try:
+            for future in concurrent.futures.as_completed(futures):
+                run, result = futures[future], future.result()
+                log(f"done {run.task} seed {run.seed}: return {result['final']['mean']:.1f} -> {run.folder(out)}")
+        except BaseException:
+            # A SIGTERM (or an error) ends the runs in flight too; each resumes from its checkpoint.
+            for process in list(getattr(pool, "_processes", {}).values()):
+                process.terminate()
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+        finally:
+            signal.signal(signal.SIGTERM, previous)
     return todo
 
 

@@ -19,7 +19,9 @@ def test_seed_ranges_and_lists():
 
 def test_process_pool_sweep_resumes_skipping_finished_runs(tmp_path):
     lines = []
-    trained = sweep(["cheetah-joints"], [0], TINY_STEPS, tmp_path, overrides=TINY, log=lines.append)
+    # async envs: a pool worker must be allowed to start env workers (learned-kp runs need them)
+    overrides = {**TINY, "env": {"num_envs": 2, "vectorization": "async"}}
+    trained = sweep(["cheetah-joints"], [0], TINY_STEPS, tmp_path, overrides=overrides, log=lines.append)
     assert [(run.task, run.seed) for run in trained] == [("cheetah-joints-v0", 0)]
     folder = tmp_path / "cheetah-joints-v0" / "seed0"
     assert json.loads((folder / "result.json").read_text())["env_steps"] == TINY_STEPS
