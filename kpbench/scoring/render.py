@@ -58,7 +58,8 @@ def markdown(board: Board, rejected: list[Rejected]) -> str:
         "returns (return / 1000 x 100) per training seed; IQM, mean, median and optimality gap with 95% "
         "stratified-bootstrap intervals (rliable's protocol); P(> PPO joints): probability that a run "
         "beats the reference PPO on joints of the same robot. ✓: every seed's ONNX policy, re-run on "
-        f"held-out seeds, reached its claimed return within ±{TOLERANCE:.0f}. Submitting: see "
+        f"held-out seeds, reached its claimed return within ±{TOLERANCE:.0f} (or 3 standard errors where "
+        "its episodes spread wider). Submitting: see "
         "[SUBMITTING.md](SUBMITTING.md). Charts: [index.html](index.html), `plots/`.",
     ]
     for track, entries in board.items():
@@ -163,7 +164,8 @@ def page(board: Board, rejected: list[Rejected], svgs: dict[str, list[str]]) -> 
         "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>kpbench leaderboard</title>",
         f"<style>{PAGE_STYLE}</style></head><body><h1>kpbench leaderboard</h1>",
         "<p>Normalized return (return / 1000 x 100); 95% stratified-bootstrap intervals; "
-        f"✓ = policies re-run on held-out seeds matched the claims within ±{TOLERANCE:.0f}. "
+        f"✓ = policies re-run on held-out seeds matched the claims within ±{TOLERANCE:.0f} "
+        "(or 3 standard errors). "
         "Click a column header to sort.</p>",
     ]
     for track, entries in board.items():

@@ -1,6 +1,8 @@
 """``kpbench score --verify``: re-run submitted ONNX policies (onnxruntime; nothing unpickled) on
 held-out evaluation seeds, and mark a result verified only when every seed has a policy whose
-re-evaluated mean return lies within ``TOLERANCE`` of the claimed return.
+re-evaluated mean return lies within the tolerance of the claimed return: ``TOLERANCE`` (50 return
+points), or three standard errors of the difference of two ``episodes``-episode means where the
+policy's returns spread wider (a walker that falls in some episodes: 3 x std x sqrt(2 / n)).
 
 Held-out seeds start at ``VERIFY_SEED``, above the seeds kpbench trains on (< 10^9) and
 evaluates on during training (10^9 + i), so a policy is never checked on an episode it was
@@ -19,7 +21,14 @@ from kpbench.fileio import atomic_path
 from kpbench.scoring.board import Submission
 
 VERIFY_SEED = 2_000_000_000
-TOLERANCE = 50.0  # return points (5 normalized points); episode-to-episode spread is ~10-30
+TOLERANCE = 50.0  # return points (5 normalized points): the least a claim may be off by
+
+
+def tolerance(episode_std: float, episodes: int) -> float:
+    """Allowed |claim - re-evaluation| for a policy whose episode returns spread ``episode_std``."""
+    return max(TOLERANCE, 3.0 * episode_std * (2.0 / episodes) ** 0.5)
+
+
 VERIFICATION_FILE = "verification.json"
 
 
@@ -39,10 +48,21 @@ def verify_result(submission: Submission, task_id: str, episodes: int) -> tuple[
             failures.append(f"seed {entry['seed']}: {error}")
             details.append({"seed": entry["seed"], "claimed": entry["return"], "error": str(error)})
             continue
-        gap = abs(report["mean"] - entry["return"])
-        details.append({"seed": entry["seed"], "claimed": entry["return"], "reevaluated": round(report["mean"], 2)})
-        if gap > TOLERANCE:
-            failures.append(f"seed {entry['seed']} claims {entry['return']:.1f}, re-evaluated {report['mean']:.1f}")
+        gap, allowed = abs(report["mean"] - entry["return"]), tolerance(report["std"], episodes)
+        details.append(
+            {
+                "seed": entry["seed"],
+                "claimed": entry["return"],
+                "reevaluated": round(report["mean"], 2),
+                "episode_std": round(report["std"], 2),
+                "tolerance": round(allowed, 2),
+            }
+        )
+        if gap > allowed:
+            failures.append(
+                f"seed {entry['seed']} claims {entry['return']:.1f}, re-evaluated {report['mean']:.1f} "
+                f"(tolerance {allowed:.0f})"
+            )
     status = "verified" if not failures else "failed: " + "; ".join(failures)
     return status, details
 
@@ -65,7 +85,7 @@ def verify(submissions: list[Submission], out: Path, episodes: int = 10, log=pri
                 "details": details,
                 "episodes": episodes,
                 "seed": VERIFY_SEED,
-                "tolerance": TOLERANCE,
+                "min_tolerance": TOLERANCE,
             }
         cache[submission.sha256] = {"file": submission.path.name, "results": record}
     with atomic_path(out / VERIFICATION_FILE) as temporary:

@@ -59,3 +59,8 @@ def test_a_missing_policy_file_fails_verification_with_its_reason(write, tmp_pat
     (loaded,), _ = board.load([write("z.json", data)])
     status, _ = verify.verify_result(loaded, "cheetah-joints-v0", EPISODES)
     assert status.startswith("failed: seed 0: ") and "no such policy file" in status
+
+
+def test_the_tolerance_is_50_or_three_standard_errors_of_the_difference():
+    assert verify.tolerance(10.0, 10) == 50.0
+    assert abs(verify.tolerance(300.0, 10) - 3 * 300 * (2 / 10) ** 0.5) < 1e-9
