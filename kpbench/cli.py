@@ -238,6 +238,8 @@ def _detector_train(args: argparse.Namespace) -> None:
         args.seed,
         args.lr_schedule,
         args.equivariance,
+        args.separation,
+        args.concentration,
         args.eval_every,
         command=command,
     )
@@ -316,6 +318,8 @@ def _add_detector_commands(commands) -> None:
         default=0.0,
         help="weight of the rotation-equivariance loss (default 0: reconstruction alone)",
     )
+    p.add_argument("--separation", type=float, default=0.0, help="weight of the keypoint-overlap prior (default 0)")
+    p.add_argument("--concentration", type=float, default=0.0, help="weight of the heatmap-variance prior (default 0)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--eval-every", type=int, default=1000, help="steps between evaluations and checkpoints")
     p.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")

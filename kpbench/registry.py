@@ -50,18 +50,31 @@ class TaskSpec:
         return {"id": self.id, **dataclasses.asdict(self)}
 
 
-# Version history. Each entry: the version number and what it fixes for every task, including
-# the sha256 of each shipped learned-kp detector ("{domain}-{Background.detector}").
+# Version history. Each entry: the version number and what it fixes for every task it declares,
+# including the sha256 of each shipped learned-kp detector ("{domain}-{Background.detector}").
+# ``tasks`` limits an entry to the tasks it changes ("{domain}-{observation}-{background}"), as
+# Gymnasium versions each environment on its own; the others keep their newest earlier version.
+_V0 = dict(
+    episode_steps=1000,
+    render=RenderSettings(),
+    textured_skybox_face=TEXTURED_SKYBOX_FACE,
+    detectors={
+        "cheetah-black": "911bb6a98dc1d3165881e184920c50633518f6bc20e69af1c344358bdeab429b",
+        "walker-black": "65409c1fcb1899935c5e11b25c13a69c45561a2f71eb9198a56b5e749d59459e",
+        "cheetah-textured": "1ec8873bced0e963ceb67de13f4d587279848a557f659c4a0fb5eb04c157d32e",
+        "walker-textured": "319d0a7219e945d8213fe6b3380f894909753660c3b0a84a0522d6c8feb3cefa",
+    },
+)
 VERSIONS = {
-    0: dict(
-        episode_steps=1000,
-        render=RenderSettings(),
-        textured_skybox_face=TEXTURED_SKYBOX_FACE,
+    0: _V0,
+    # walker-black retrained with the separation and concentration priors: its keypoints spread
+    # over the body instead of huddling at the hip (quality in the shipped model card).
+    1: dict(
+        _V0,
+        tasks=("walker-learned-kp-black",),
         detectors={
-            "cheetah-black": "911bb6a98dc1d3165881e184920c50633518f6bc20e69af1c344358bdeab429b",
-            "walker-black": "65409c1fcb1899935c5e11b25c13a69c45561a2f71eb9198a56b5e749d59459e",
-            "cheetah-textured": "1ec8873bced0e963ceb67de13f4d587279848a557f659c4a0fb5eb04c157d32e",
-            "walker-textured": "319d0a7219e945d8213fe6b3380f894909753660c3b0a84a0522d6c8feb3cefa",
+            **_V0["detectors"],
+            "walker-black": "ea6b1788917e64c7b7b68535d533679978e620a3448065beecaa373553a1f852",
         },
     ),
 }
@@ -74,9 +87,12 @@ def _declare() -> dict[str, TaskSpec]:
     for version, settings in VERSIONS.items():
         settings = dict(settings)
         pins = settings.pop("detectors")
+        declared = settings.pop("tasks", None)
         for domain in DOMAINS:
             for observation, provider in PROVIDERS.items():
                 for background in BACKGROUNDS:
+                    if declared is not None and f"{domain}-{observation}-{background}" not in declared:
+                        continue
                     detector = pins.get(f"{domain}-{BACKGROUNDS[background].detector}")
                     detector = detector if provider.needs_detector else None
                     spec = TaskSpec(domain, observation, background, version, detector=detector, **settings)
@@ -111,6 +127,11 @@ def list_tasks(all_versions: bool = False) -> list[str]:
         if key not in newest or task.version > newest[key].version:
             newest[key] = task
     return [task.id for task in newest.values()]
+
+
+def newest(task: TaskSpec) -> TaskSpec:
+    """The newest version of ``task``: the one its unversioned id names."""
+    return spec(_unversioned(task)[0])
 
 
 def spec(task_id: str) -> TaskSpec:

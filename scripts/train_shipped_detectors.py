@@ -23,11 +23,26 @@ from pathlib import Path
 SHIPPED = Path(__file__).resolve().parents[1] / "kpbench" / "detector" / "shipped"
 # name -> (dataset, extra options). Textured backgrounds need the conditional decoder: keypoints
 # alone cannot redraw a random texture. The walker tumbles through every orientation, so its
-# detectors add the rotation-equivariance loss (see kpbench.detector.train). Budgets keep each
-# training within 30 minutes on a 2-core machine.
+# detectors add the rotation-equivariance loss (see kpbench.detector.train); on black, the
+# separation and concentration priors keep its keypoints from huddling at the hip (v1 of
+# walker-learned-kp). Budgets keep each training within 30 minutes on a 2-core machine.
 DETECTORS = {
     "cheetah-black": ("cheetah-black-10k-v0", ["--steps", "12000"]),
-    "walker-black": ("walker-black-10k-v0", ["--steps", "8000", "--equivariance", "1"]),
+    "walker-black": (
+        "walker-black-10k-v0",
+        [
+            "--steps",
+            "2000",
+            "--eval-every",
+            "500",
+            "--equivariance",
+            "1",
+            "--separation",
+            "0.01",
+            "--concentration",
+            "0.01",
+        ],
+    ),
     "cheetah-textured": ("cheetah-textured-10k-v0", ["--steps", "4000", "--conditional"]),
     "walker-textured": ("walker-textured-10k-v0", ["--steps", "4000", "--conditional", "--equivariance", "1"]),
 }
@@ -43,10 +58,26 @@ def train(name: str, runs: Path, threads: int) -> Path:
         executable = [str(Path(sys.executable).with_name("kpbench")), *command[1:], "--threads", str(threads)]
         subprocess.run(executable, stdout=handle, stderr=subprocess.STDOUT, check=True)
     target = SHIPPED / name
+    keep_pinned_weights(name)
     target.mkdir(parents=True, exist_ok=True)
     for file in ("detector.safetensors", "detector.json"):
         shutil.copyfile(out / file, target / file)
     return target
+
+
+def keep_pinned_weights(name: str) -> None:
+    """Moves the installed weights aside to NAME-vN, N the newest task version pinning them, so
+    that version's tasks keep loading them (``provider.shipped_detector`` looks there)."""
+    from kpbench import registry
+    from kpbench.detector.provider import WEIGHTS_FILE, weights_sha256
+
+    target = SHIPPED / name
+    if not (target / WEIGHTS_FILE).is_file():
+        return
+    digest = weights_sha256(target)
+    pinned = [v for v, settings in registry.VERSIONS.items() if settings["detectors"].get(name) == digest]
+    if pinned and not (SHIPPED / f"{name}-v{max(pinned)}").exists():
+        shutil.move(target, SHIPPED / f"{name}-v{max(pinned)}")
 
 
 def heldout_frames(domain: str, runs: Path) -> Path:

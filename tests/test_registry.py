@@ -36,16 +36,38 @@ def test_background_and_version_parse():
 
 
 def test_unversioned_id_is_the_newest(monkeypatch):
-    newer = dict(registry.VERSIONS[0])
-    monkeypatch.setitem(registry.VERSIONS, 1, newer)
+    new = max(registry.VERSIONS) + 1
+    monkeypatch.setitem(registry.VERSIONS, new, dict(registry.VERSIONS[0]))
     registry.rebuild()
     try:
-        assert kpbench.spec("walker-joints").version == 1
+        assert kpbench.spec("walker-joints").version == new
         assert kpbench.spec("walker-joints-v0").version == 0
-        assert "walker-joints-v1" in kpbench.list_tasks() and "walker-joints-v0" not in kpbench.list_tasks()
+        assert f"walker-joints-v{new}" in kpbench.list_tasks() and "walker-joints-v0" not in kpbench.list_tasks()
     finally:
-        monkeypatch.delitem(registry.VERSIONS, 1)
+        monkeypatch.delitem(registry.VERSIONS, new)
         registry.rebuild()
+
+
+def test_a_version_that_names_its_tasks_bumps_only_those(monkeypatch):
+    new = max(registry.VERSIONS) + 1
+    monkeypatch.setitem(registry.VERSIONS, new, dict(registry.VERSIONS[0], tasks=("walker-joints-textured",)))
+    registry.rebuild()
+    try:
+        assert kpbench.spec("walker-joints-textured").version == new
+        assert kpbench.spec("walker-joints").version == kpbench.spec("walker-joints-v0").version == 0
+        assert registry.newest(kpbench.spec("walker-joints-textured-v0")).version == new
+        with pytest.raises(UnknownTaskError):
+            kpbench.spec(f"cheetah-joints-v{new}")
+    finally:
+        monkeypatch.delitem(registry.VERSIONS, new)
+        registry.rebuild()
+
+
+def test_walker_learned_kp_v1_is_the_only_task_at_v1():
+    assert [t for t in kpbench.list_tasks() if t.endswith("-v1")] == ["walker-learned-kp-v1"]
+    old, new = kpbench.spec("walker-learned-kp-v0"), kpbench.spec("walker-learned-kp")
+    assert new.version == 1 and old.detector != new.detector
+    assert old.render == new.render and old.episode_steps == new.episode_steps
 
 
 @pytest.mark.parametrize(

@@ -118,8 +118,12 @@ class KeypointDetector(nn.Module):
         return frames
 
     def forward(self, frames: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        keypoints, confidence, _ = spatial_softmax(self.encoder(self.prepare(frames)))
+        keypoints, confidence, _ = self.locate(frames)
         return keypoints, confidence
+
+    def locate(self, frames: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Keypoints, confidences and the heatmap distributions (B, K, H, W) they come from."""
+        return spatial_softmax(self.encoder(self.prepare(frames)))
 
     @staticmethod
     def target(frames: torch.Tensor) -> torch.Tensor:

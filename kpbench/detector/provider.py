@@ -28,9 +28,16 @@ SHIPPED = Path(__file__).with_name("shipped")
 WEIGHTS_FILE = "detector.safetensors"
 
 
-def shipped_detector(domain: str, background: str) -> Path:
-    """The folder of the detector that kpbench ships for ``domain`` seen on ``background``."""
-    return SHIPPED / f"{domain}-{BACKGROUNDS[background].detector}"
+def shipped_detector(domain: str, background: str, sha256: str | None = None) -> Path:
+    """The folder of the detector that kpbench ships for ``domain`` seen on ``background``: the
+    newest, or the one whose weights have ``sha256`` (older task versions' weights stay shipped,
+    in ``{domain}-{family}-v{N}/``, so their tasks keep loading)."""
+    name = f"{domain}-{BACKGROUNDS[background].detector}"
+    if sha256 is not None:
+        for folder in sorted(SHIPPED.glob(f"{name}-v*")):
+            if (folder / WEIGHTS_FILE).is_file() and weights_sha256(folder) == sha256:
+                return folder
+    return SHIPPED / name
 
 
 def weights_sha256(detector: str | Path) -> str:
@@ -52,7 +59,7 @@ class LearnedKeypoints(ObservationProvider):
     def __init__(self, robot: Robot, task: registry.TaskSpec, detector: str | None = None) -> None:
         from kpbench.detector import weights  # imports torch
 
-        path = Path(detector) if detector is not None else shipped_detector(task.domain, task.background)
+        path = Path(detector) if detector is not None else shipped_detector(task.domain, task.background, task.detector)
         digest = weights_sha256(path)
         if digest != task.detector:
             raise weights.WeightsError(

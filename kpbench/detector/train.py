@@ -48,6 +48,8 @@ def train(
     seed: int = 0,
     lr_schedule: str = "constant",
     equivariance: float = 0.0,
+    separation: float = 0.0,
+    concentration: float = 0.0,
     eval_every: int = 1000,
     progress: bool = True,
     command: str = "",
@@ -58,6 +60,11 @@ def train(
     frame rotated by a random angle and the rotated keypoints of the frame (Thewlis et al. 2017).
     Reconstruction alone lets a keypoint mean "the lowest limb end in the image": on a walker that
     falls and tumbles, its keypoints then swap body parts whenever the body turns over.
+
+    ``separation`` and ``concentration`` are the priors of Zhang et al. 2018. Without them the
+    heatmaps may stay diffuse and the keypoints huddle in one place, carrying the pose in small
+    joint shifts that only a nonlinear decoder reads: ``concentration`` weighs each heatmap's
+    spatial variance, ``separation`` the overlap exp(-d^2 / 2 sigma^2) of each pair of keypoints.
     """
     from torch.utils.tensorboard import SummaryWriter
 
@@ -96,8 +103,12 @@ def train(
         appearance = None
         if config.conditional:
             appearance = frames[[int(rng.choice(partners[r])) for r in rows]]
-        keypoints, _ = detector(batch)
+        keypoints, _, probabilities = detector.locate(batch)
         loss = ((detector.decode(keypoints, appearance) - detector.target(batch)) ** 2).mean()
+        if concentration > 0:
+            loss = loss + concentration * spread(probabilities, keypoints).mean()
+        if separation > 0:
+            loss = loss + separation * overlap(keypoints, config.sigma).mean()
         if equivariance > 0:
             loss = loss + equivariance * equivariance_loss(detector, batch, keypoints)
         optimizer.zero_grad()
@@ -121,6 +132,8 @@ def train(
             "lr": lr,
             "lr_schedule": lr_schedule,
             "equivariance": equivariance,
+            "separation": separation,
+            "concentration": concentration,
             "seed": seed,
             "seconds": round(time.perf_counter() - began, 1),
             "frames_per_second": round((steps - start) * batch_size / max(time.perf_counter() - began, 1e-9), 1),
@@ -152,6 +165,26 @@ def equivariance_loss(detector: KeypointDetector, frames: torch.Tensor, keypoint
     rotated, moves = rotate(detector.prepare(frames), angles)
     found, _ = detector(rotated)
     return ((found - torch.einsum("bij,bkj->bki", moves, keypoints)) ** 2).sum(dim=-1).mean()
+
+
+def spread(probabilities: torch.Tensor, keypoints: torch.Tensor) -> torch.Tensor:
+    """(B, K, H, W) heatmap distributions and their (B, K, 2) means -> (B, K) spatial variances."""
+    _, _, h, w = probabilities.shape
+    xs = torch.linspace(-1, 1, w, dtype=probabilities.dtype)
+    ys = torch.linspace(-1, 1, h, dtype=probabilities.dtype)
+    x2 = (probabilities.sum(dim=2) * xs**2).sum(dim=-1)
+    y2 = (probabilities.sum(dim=3) * ys**2).sum(dim=-1)
+    return x2 + y2 - (keypoints**2).sum(dim=-1)
+
+
+def overlap(keypoints: torch.Tensor, sigma: float) -> torch.Tensor:
+    """(B, K, 2) keypoints -> (B,) mean over distinct pairs of exp(-d^2 / 2 sigma^2)."""
+    k = keypoints.shape[1]
+    if k < 2:
+        return keypoints.new_zeros(len(keypoints))
+    d2 = ((keypoints[:, :, None] - keypoints[:, None]) ** 2).sum(dim=-1)
+    pairs = torch.exp(-d2 / (2 * sigma**2)) * (1 - torch.eye(k, dtype=keypoints.dtype))
+    return pairs.sum(dim=(1, 2)) / (k * (k - 1))
 
 
 LR_SCHEDULES = ("constant", "cosine")

@@ -47,14 +47,16 @@ def collect(runs: str | os.PathLike, baselines: str | os.PathLike) -> list[Path]
 
 
 def load_results(results: str | os.PathLike) -> dict[tuple[str, str, str], list[dict]]:
-    """Results grouped by (domain, observation, background), seeds in order."""
+    """Results grouped by (domain, observation, background), seeds in order. Where runs of several
+    task versions are kept, only the newest version's count: the others are a different task."""
     grouped: dict[tuple[str, str, str], list[dict]] = defaultdict(list)
     for path in sorted(Path(results).glob("*.json")):
         result = json.loads(path.read_text())
         task = result["task"]
         grouped[(task["domain"], task["observation"], task["background"])].append(result)
-    for runs in grouped.values():
-        runs.sort(key=lambda r: r["seed"])
+    for key, runs in grouped.items():
+        newest = max(r["task"]["version"] for r in runs)
+        grouped[key] = sorted((r for r in runs if r["task"]["version"] == newest), key=lambda r: r["seed"])
     return dict(grouped)
 
 

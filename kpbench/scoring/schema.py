@@ -6,7 +6,7 @@ A submission is one JSON file (``leaderboard/submissions/*.json``; a full exampl
     {"schema_version": 1, "method": "...", "authors": ["..."], "code_url": "https://...",
      "description": "...",
      "results": {
-        "walker-learned-kp-v0": {
+        "walker-learned-kp-v1": {
            "env_steps": 1000000,
            "seeds": [{"seed": 0, "return": 702.4,
                       "policy": "policies/walker-0.onnx",           (optional, relative to the file)
@@ -101,7 +101,6 @@ def validate(data: Any, source: str) -> list[str]:
 
 
 def _validate_result(task_id: str, result: Any, problem) -> None:
-    current = max(registry.VERSIONS)
     task = None
     try:
         task = registry.spec(task_id)
@@ -110,8 +109,8 @@ def _validate_result(task_id: str, result: Any, problem) -> None:
     if task is not None:
         if f"-v{task.version}" not in task_id:
             problem("task", f"give the versioned id, {task.id}")
-        elif task.version != current:
-            problem("task", f"version {task.version} is not current; re-run on {task.id.rsplit('-v', 1)[0]}-v{current}")
+        elif task.version != registry.newest(task).version:
+            problem("task", f"version {task.version} is not current; re-run on {registry.newest(task).id}")
     if not isinstance(result, dict):
         problem("", "must be an object with env_steps and seeds")
         return

@@ -46,6 +46,24 @@ def test_every_learned_kp_spec_pins_the_detector_of_its_background():
             assert task.detector is None
 
 
+def test_every_task_version_finds_the_weights_it_pins():
+    for task_id in kpbench.list_tasks(all_versions=True):
+        task = kpbench.spec(task_id)
+        if task.observation == "learned-kp":
+            folder = provider.shipped_detector(task.domain, task.background, task.detector)
+            assert provider.weights_sha256(folder) == task.detector, task_id
+    old = provider.shipped_detector("walker", "black", kpbench.spec("walker-learned-kp-v0").detector)
+    assert old.name == "walker-black-v0" and provider.shipped_detector("walker", "black").name == "walker-black"
+
+
+def test_an_old_version_still_observes_with_its_own_weights(make_env):
+    observation, _ = make_env("walker-learned-kp-v0").reset(seed=2)
+    newest, _ = make_env("walker-learned-kp").reset(seed=2)
+    assert observation.shape == newest.shape == (29,)
+    np.testing.assert_allclose(observation[20:], newest[20:], rtol=1e-6)  # same state, same velocities
+    assert not np.allclose(observation[:20], newest[:20], atol=1e-3)  # other weights, other keypoints
+
+
 def test_observation_is_the_detectors_keypoints_then_joint_velocities(make_env):
     env = make_env("walker-learned-kp")
     joints = make_env("walker-joints")
@@ -85,7 +103,7 @@ def test_weights_that_differ_from_the_pin_are_refused(monkeypatch, tmp_path):
     data[-1] ^= 1  # one flipped bit in the last weight
     path.write_bytes(bytes(data))
     monkeypatch.setattr(provider, "SHIPPED", tmp_path)
-    with pytest.raises(weights.WeightsError, match=r"are not the .* that walker-learned-kp-v0 pins"):
+    with pytest.raises(weights.WeightsError, match=r"are not the .* that walker-learned-kp-v1 pins"):
         kpbench.make("walker-learned-kp")
     with pytest.raises(kpbench.errors.KpbenchError, match="no detector weights"):
         kpbench.make("walker-learned-kp", detector=str(tmp_path / "nowhere"))

@@ -23,7 +23,19 @@ def test_a_short_run_lowers_the_loss_resumes_and_writes_a_card(small_dataset, tm
     config = DetectorConfig(keypoints=6, conditional=True)
     before = train(small_dataset, out, config, steps=1, batch_size=8, lr=1e-3, eval_every=1, progress=False)
     first_loss = before["quality"]["heldout_reconstruction_loss"]
-    after = train(small_dataset, out, config, steps=60, batch_size=8, lr=1e-3, eval_every=60, progress=False)
+    after = train(
+        small_dataset,
+        out,
+        config,
+        steps=60,
+        batch_size=8,
+        lr=1e-3,
+        separation=0.01,
+        concentration=0.01,
+        eval_every=60,
+        progress=False,
+    )
+    assert after["training"]["separation"] == 0.01 and after["training"]["concentration"] == 0.01
     assert after["quality"]["heldout_reconstruction_loss"] < first_loss
     card = json.loads((out / weights.CONFIG).read_text())
     assert card["dataset"]["name"] == "small" and len(card["dataset"]["sha256"]) == 64
@@ -59,3 +71,33 @@ def test_rotate_moves_a_point_where_its_matrix_says():
     expected = moves[0] @ torch.tensor([0.5, -0.5])
     torch.testing.assert_close(found, expected, atol=1e-5, rtol=0)
     assert not torch.allclose(expected, torch.tensor([0.5, -0.5]))
+
+
+def test_spread_is_zero_for_a_one_cell_heatmap_and_grows_with_width():
+    import torch
+
+    from kpbench.detector.model import spatial_softmax
+    from kpbench.detector.train import spread
+
+    sharp = torch.full((1, 2, 16, 16), -1e4)
+    sharp[0, 0, 3, 12] = 0.0
+    sharp[0, 1] = 0.0  # uniform
+    keypoints, _, probabilities = spatial_softmax(sharp)
+    variance = spread(probabilities, keypoints)[0]
+    assert abs(float(variance[0])) < 1e-5
+    grid = torch.linspace(-1, 1, 16)
+    uniform = 2 * float(((grid - grid.mean()) ** 2).mean())  # variance of x plus that of y
+    assert math.isclose(float(variance[1]), uniform, rel_tol=1e-4)
+
+
+def test_overlap_is_one_for_coincident_keypoints_and_vanishes_when_apart():
+    import torch
+
+    from kpbench.detector.train import overlap
+
+    together = torch.zeros(1, 4, 2)
+    apart = torch.tensor([[[-0.9, -0.9], [0.9, -0.9], [-0.9, 0.9], [0.9, 0.9]]])
+    assert math.isclose(float(overlap(together, 0.12)[0]), 1.0, rel_tol=1e-6)
+    assert float(overlap(apart, 0.12)[0]) < 1e-10
+    two = torch.tensor([[[0.0, 0.0], [0.12, 0.0]]])  # one sigma apart: exp(-1/2)
+    assert math.isclose(float(overlap(two, 0.12)[0]), math.exp(-0.5), rel_tol=1e-5)

@@ -88,16 +88,17 @@ def test_all_problems_are_reported_at_once():
 
 
 def test_a_task_version_that_is_not_current_is_rejected(monkeypatch):
-    monkeypatch.setitem(registry.VERSIONS, 1, registry.VERSIONS[0])
+    new = max(registry.VERSIONS) + 1
+    monkeypatch.setitem(registry.VERSIONS, new, registry.VERSIONS[0])
     registry.rebuild()
     try:
         problems = validate(submission(), "old.json")
         assert (
-            "old.json: results.cheetah-joints-v0.task: version 0 is not current; re-run on cheetah-joints-v1"
+            f"old.json: results.cheetah-joints-v0.task: version 0 is not current; re-run on cheetah-joints-v{new}"
             in problems
         )
     finally:
-        monkeypatch.delitem(registry.VERSIONS, 1)
+        monkeypatch.delitem(registry.VERSIONS, new)
         registry.rebuild()
 
 
