@@ -87,6 +87,8 @@ def verify(submissions: list[Submission], out: Path, episodes: int = 10, log=pri
                 "seed": VERIFY_SEED,
                 "min_tolerance": TOLERANCE,
             }
+        # an edited file's old marks can never apply again: drop them
+        cache = {sha: entry for sha, entry in cache.items() if entry["file"] != submission.path.name}
         cache[submission.sha256] = {"file": submission.path.name, "results": record}
     with atomic_path(out / VERIFICATION_FILE) as temporary:
         temporary.write_text(json.dumps(cache, indent=2, sort_keys=True))

@@ -68,3 +68,14 @@ def test_the_same_submissions_give_byte_identical_outputs(write, tmp_path):
         "plots/joints-black-1M-intervals.svg",
     } <= names
     assert "plots/true-kp-black-1M-tasks.svg" in names
+
+
+def test_the_joints_twin_is_the_current_joints_task_whatever_the_version(write):
+    assert board._joints_twin("walker-learned-kp-v1") == "walker-joints-v0"
+    assert board._joints_twin("cheetah-true-kp-textured-v0") == "cheetah-joints-textured-v0"
+    reference = write("ppo.json", submission("PPO", reference=True))
+    walker = write("kpw.json", submission("KPW", {"walker-learned-kp-v1": [700.0, 800, 900]}))
+    accepted, _ = board.load([reference, walker])
+    (kp,) = {t.name: e for t, e in board.score(accepted, {}, reps=50).items()}["learned-kp · black · 1M"]
+    # against the reference's walker-joints runs (70, 65, 80): 70 ties 70, beats 65; 80 ties 80, ...
+    assert kp.improvement[0] == pytest.approx(7 / 9)

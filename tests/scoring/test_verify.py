@@ -49,6 +49,9 @@ def test_a_tampered_claim_is_not_verified_and_an_honest_one_is(write, tmp_path):
     honest.write_text(honest.read_text().replace('"X"', '"X2"'))
     (edited,), _ = board.load([honest])
     assert edited.sha256 not in verify.statuses(verify.load_cache(tmp_path))
+    verify.verify([edited], tmp_path, EPISODES, log=lambda line: None)
+    files = [entry["file"] for entry in verify.load_cache(tmp_path).values()]
+    assert sorted(files) == ["honest.json", "tampered.json", "without.json"]  # the stale marks are gone
     assert np.isfinite(reached)
 
 
