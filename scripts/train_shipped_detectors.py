@@ -75,7 +75,7 @@ def keep_pinned_weights(name: str) -> None:
     if not (target / WEIGHTS_FILE).is_file():
         return
     digest = weights_sha256(target)
-    pinned = [v for v, settings in registry.VERSIONS.items() if settings["detectors"].get(name) == digest]
+    pinned = [task.version for task in registry.REGISTRY.values() if task.detector == digest]
     if pinned and not (SHIPPED / f"{name}-v{max(pinned)}").exists():
         shutil.move(target, SHIPPED / f"{name}-v{max(pinned)}")
 
