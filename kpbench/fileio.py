@@ -66,6 +66,27 @@ def remove_stale_temporaries(final: str | os.PathLike) -> list[Path]:
     return removed
 
 
+def portable_path(path: str | os.PathLike) -> str:
+    """``path`` as a file may record it without naming this machine's folders: relative to the
+    working directory when it lies inside it, else just its name."""
+    path = Path(path)
+    if not path.is_absolute():
+        return path.as_posix()
+    try:
+        return path.resolve().relative_to(Path.cwd().resolve()).as_posix()
+    except ValueError:
+        return path.name
+
+
+def portable_argument(argument: str) -> str:
+    """A command-line argument with any absolute path in it (``/x/y`` or ``--out=/x/y``) made
+    portable, for commands that records keep."""
+    key, sep, value = argument.rpartition("=")
+    if value.startswith("/"):
+        return f"{key}{sep}{portable_path(value)}"
+    return argument
+
+
 def load_torch_state(path: str | os.PathLike, error: type[Exception]) -> dict:
     """A torch file of tensors and plain data, read with ``weights_only=True``: a file holding code
     (any pickle beyond tensors, numbers, strings, lists and dicts) is refused with ``error``."""

@@ -1,8 +1,10 @@
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from kpbench import media
-from kpbench.fileio import atomic_path
+from kpbench.fileio import atomic_path, portable_argument, portable_path
 
 
 def test_failed_write_leaves_nothing_at_the_final_path(tmp_path):
@@ -37,3 +39,12 @@ def test_stale_temporaries_of_dead_writers_are_removed(tmp_path):
         assert live.exists() and not stale.exists()
         live.write_bytes(b"whole")
     assert target.read_bytes() == b"whole"
+
+
+def test_portable_paths_drop_the_machine_s_folders(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    inside, outside = tmp_path / "runs" / "a", Path("/elsewhere/data/x.h5")
+    assert portable_path(inside) == "runs/a" and portable_path(outside) == "x.h5"
+    assert portable_path("relative/y.h5") == "relative/y.h5"
+    assert portable_argument(str(inside)) == "runs/a" and portable_argument(f"--out={outside}") == "--out=x.h5"
+    assert portable_argument("--lr") == "--lr" and portable_argument("1e-3") == "1e-3"

@@ -73,7 +73,7 @@ def _sweep(args: argparse.Namespace) -> None:
 def _train_bench(args: argparse.Namespace) -> None:
     from kpbench.rl import bench
 
-    rows = bench.run(args.tasks, args.iterations)
+    rows = bench.run(args.tasks, args.iterations, args.threads, args.load)
     print(bench.table(rows))
     if args.json:
         bench.write_json(rows, args.json, args.iterations)
@@ -106,6 +106,8 @@ def _add_config_options(p: argparse.ArgumentParser) -> None:
 
 
 def add_commands(commands) -> None:
+    from kpbench.rl.bench import LOADS
+
     p = commands.add_parser(
         "train",
         help="train PPO (rsl-rl) on a task",
@@ -164,13 +166,24 @@ def add_commands(commands) -> None:
         "train-bench",
         help="PPO training throughput per task",
         description="Env steps/s of PPO training per task, split into rollout and update time, "
-        "beside the env alone in the same run.",
+        "beside the env alone in the same run; on an idle machine and with another process holding one "
+        "core, for each torch thread count of the update.",
     )
     p.add_argument(
         "--tasks",
         nargs="+",
         default=["cheetah-joints", "walker-joints", "cheetah-true-kp", "walker-true-kp", "cheetah-learned-kp"],
     )
-    p.add_argument("--iterations", type=int, default=5, help="PPO updates per task (4,000 steps each)")
+    p.add_argument("--iterations", type=int, default=5, help="PPO updates per case (4,000 steps each)")
+    p.add_argument(
+        "--threads", type=int, nargs="+", default=[1, 2], help="torch thread counts of the update to compare"
+    )
+    p.add_argument(
+        "--load",
+        nargs="+",
+        choices=LOADS,
+        default=list(LOADS),
+        help="idle, and/or busy: another process spinning on one core throughout (default: both)",
+    )
     p.add_argument("--json", help="also write the table as JSON")
     p.set_defaults(run=_train_bench)

@@ -19,8 +19,9 @@ except ModuleNotFoundError:  # Python 3.10
 
 from kpbench import registry
 from kpbench.errors import KpbenchError
+from kpbench.fileio import portable_path
 
-SECTIONS = ("env", "runner", "algorithm", "actor", "critic", "evaluation")
+SECTIONS = ("env", "runner", "algorithm", "actor", "critic", "evaluation", "threads")
 
 
 class ConfigError(KpbenchError):
@@ -78,7 +79,10 @@ def resolve(task_id: str, path: str | os.PathLike | None = None) -> dict[str, An
             f"{path}: unknown section(s) {unknown} / missing section(s) {missing}; see baselines/ppo.toml"
         )
     config["task"] = registry.spec(task_id).id
-    config["source"] = str(path)
+    # recorded in every result: the packaged file by its repository name, any other file without
+    # this machine's folders
+    packaged = path.resolve().parent == config_dir().resolve()
+    config["source"] = f"baselines/{path.name}" if packaged else portable_path(path)
     return config
 
 

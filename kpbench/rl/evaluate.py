@@ -11,7 +11,8 @@ from typing import Any
 
 import numpy as np
 
-from kpbench import registry
+from kpbench import registry, software
+from kpbench.fileio import portable_path
 from kpbench.vector import make_vec
 
 # Seeds of the evaluations made during training: far above any training env's seed (a training
@@ -60,10 +61,11 @@ def evaluate_onnx(
         envs.close()
     return {
         "task": task.describe(),
-        "policy": str(policy_path),
+        "policy": portable_path(policy_path),
         "policy_sha256": hashlib.sha256(Path(policy_path).read_bytes()).hexdigest(),
         "trained_on": policy.metadata.get("task", {}).get("id"),
         "seed": seed,
         "episodes": episodes,
         **summary(returns),
+        "software": software.versions(),
     }

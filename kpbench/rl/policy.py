@@ -4,6 +4,7 @@ alone, so evaluating a policy never unpickles anything."""
 
 from __future__ import annotations
 
+import inspect
 import json
 import os
 import warnings
@@ -22,13 +23,21 @@ class PolicyError(KpbenchError):
     """A policy file that is missing, not ONNX, or made for another task."""
 
 
+def exportable_actor(actor):
+    """rsl-rl's own ONNX-ready copy of ``actor`` (normalizer, MLP, deterministic head), across the
+    releases kpbench supports: 5.0.1-5.5.1 take ``as_onnx(verbose)``, 5.5.2 and 6.x ``as_onnx()``."""
+    if "verbose" in inspect.signature(actor.as_onnx).parameters:
+        return actor.as_onnx(verbose=False)
+    return actor.as_onnx()
+
+
 def export_onnx(actor, path: str | os.PathLike, metadata: dict[str, Any]) -> Path:
     """Writes ``actor`` (an rsl-rl ``MLPModel``) as ONNX: input ``obs`` (B, D), output
     ``actions`` (B, A); ``metadata`` (task spec, training run) goes into the file as JSON."""
     import onnx
     import torch
 
-    model = actor.as_onnx(verbose=False).to("cpu").eval()
+    model = exportable_actor(actor).to("cpu").eval()
     path = Path(path)
     with atomic_path(path) as temporary, warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the TorchScript exporter announces its own deprecation

@@ -61,12 +61,9 @@ def plan(tasks: Iterable[str], seeds: Iterable[int], out: Path) -> tuple[list[Ru
     return [run for run in runs if run not in finished], finished
 
 
-def _train_one(run: Run, steps: int, folder: str, config_file: str | None, overrides: dict, threads: int) -> dict:
-    import torch
+def _train_one(run: Run, steps: int, folder: str, config_file: str | None, overrides: dict) -> dict:
+    from kpbench.rl.train import train  # torch threads: the config's [threads]
 
-    from kpbench.rl.train import train
-
-    torch.set_num_threads(threads)
     return train(run.task, steps, run.seed, folder, config_file, overrides, progress=False)
 
 
@@ -74,11 +71,9 @@ def _exit_on_sigterm(signum, frame) -> None:
     raise SystemExit(128 + signum)
 
 
-def _train_on_ray_node(
-    run: Run, steps: int, config_file: str | None, overrides: dict, threads: int
-) -> dict[str, bytes]:
+def _train_on_ray_node(run: Run, steps: int, config_file: str | None, overrides: dict) -> dict[str, bytes]:
     with tempfile.TemporaryDirectory(prefix="kpbench-run-") as scratch:
-        _train_one(run, steps, scratch, config_file, overrides, threads)
+        _train_one(run, steps, scratch, config_file, overrides)
         return {name: (Path(scratch) / name).read_bytes() for name in RETURNED_FILES}
 
 
@@ -106,7 +101,6 @@ def sweep(
     if not todo:
         return []
     overrides = overrides or {}
-    threads = max(1, (os.cpu_count() or 1) // max(1, workers))
     if ray_address is not None:
         _sweep_on_ray(todo, steps, out, ray_address, config_file, overrides, log)
         return todo
@@ -115,8 +109,7 @@ def sweep(
     context = multiprocessing.get_context("spawn")
     with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
         futures = {
-            pool.submit(_train_one, run, steps, str(run.folder(out)), config_file, overrides, threads): run
-            for run in todo
+            pool.submit(_train_one, run, steps, str(run.folder(out)), config_file, overrides): run for run in todo
         }
         previous = signal.signal(signal.SIGTERM, _exit_on_sigterm)
         try:
@@ -144,7 +137,7 @@ def _sweep_on_ray(todo: list[Run], steps: int, out: Path, address: str, config_f
         ray.init(address=None if address == "local" else address, include_dashboard=False, log_to_driver=False)
     try:
         remote = ray.remote(num_cpus=1)(_train_on_ray_node)
-        pending = {remote.remote(run, steps, config_file, overrides, 1): run for run in todo}
+        pending = {remote.remote(run, steps, config_file, overrides): run for run in todo}
         while pending:
             ready, _ = ray.wait(list(pending), num_returns=1)
             run = pending.pop(ready[0])

@@ -32,7 +32,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from kpbench import bench
+from kpbench import bench, software
 from kpbench.errors import KpbenchError
 from kpbench.fileio import atomic_path, load_torch_state
 from kpbench.rl import config as configs
@@ -46,28 +46,36 @@ RESULT, POLICY, CHECKPOINT, CONFIG = "result.json", "policy.onnx", "checkpoint.p
 RESULT_SCHEMA = 1
 
 
-class _Timed:
-    """Wraps PPO's ``update``: adds up the seconds spent in it, and gives it ``threads`` torch
-    threads while the rollout keeps one. A rollout's policy acts on a few observations at a time,
-    where more threads only spin, on the core that an async env worker needs."""
+class TimedUpdate:
+    """Wraps PPO's ``update``: adds up the seconds spent in it, and gives it ``update_threads``
+    torch threads while the rollout runs on ``rollout_threads`` (the config's ``threads``).
+    ``restore`` gives the caller back the thread count it had."""
 
-    def __init__(self, method, threads: int | None = None) -> None:
+    def __init__(self, method, update_threads: int, rollout_threads: int) -> None:
         self.method, self.seconds = method, 0.0
-        self.threads = threads or torch.get_num_threads()
-        torch.set_num_threads(1)
+        self.update_threads, self.rollout_threads = update_threads, rollout_threads
+        self.caller_threads = torch.get_num_threads()
+        torch.set_num_threads(rollout_threads)
 
     def restore(self) -> None:
-        """Gives the caller back the torch threads it had."""
-        torch.set_num_threads(self.threads)
+        torch.set_num_threads(self.caller_threads)
 
     def __call__(self, *args, **kwargs):
         start = time.perf_counter()
-        torch.set_num_threads(self.threads)
+        torch.set_num_threads(self.update_threads)
         try:
             return self.method(*args, **kwargs)
         finally:
-            torch.set_num_threads(1)
+            torch.set_num_threads(self.rollout_threads)
             self.seconds += time.perf_counter() - start
+
+    @classmethod
+    def around(cls, runner, config: dict[str, Any]) -> TimedUpdate:
+        """Wraps ``runner``'s PPO update with the thread counts of ``config``."""
+        threads = config["threads"]
+        timed = cls(runner.alg.update, int(threads["update"]), int(threads["rollout"]))
+        runner.alg.update = timed
+        return timed
 
 
 def _write_json(path: Path, data: dict) -> None:
@@ -119,7 +127,7 @@ def train(
     log_dir.mkdir(exist_ok=True)
     with open(log_dir / "console.log", "a") as console, contextlib.redirect_stdout(console):  # its model printout
         runner = OnPolicyRunner(env, configs.runner_config(config), str(log_dir), device="cpu")
-    update = runner.alg.update = _Timed(runner.alg.update)
+    update = TimedUpdate.around(runner, config)
     state = _resume(out / CHECKPOINT, runner)
     done = state["iterations"]
 
@@ -172,7 +180,13 @@ def train(
     policy_path = export_onnx(
         runner.alg.get_policy(),
         out / POLICY,
-        {"task": env.task_spec.describe(), "seed": seed, "env_steps": done * per_update, "kpbench": __version__},
+        {
+            "task": env.task_spec.describe(),
+            "seed": seed,
+            "env_steps": done * per_update,
+            "kpbench": __version__,
+            "software": software.versions(),
+        },
     )
     result = {
         "schema": RESULT_SCHEMA,
@@ -191,6 +205,7 @@ def train(
         },
         "config": config,
         "kpbench": __version__,
+        "software": software.versions(),
         "machine": bench.machine(),
     }
     _write_json(out / RESULT, result)

@@ -7,12 +7,13 @@ import torch
 from rsl_rl.models import MLPModel
 from tensordict import TensorDict
 
+from kpbench import software
 from kpbench.cli import main
 from kpbench.errors import KpbenchError
 from kpbench.fileio import load_torch_state
 from kpbench.rl import config
-from kpbench.rl.policy import OnnxPolicy
-from kpbench.rl.train import train
+from kpbench.rl.policy import OnnxPolicy, exportable_actor
+from kpbench.rl.train import TimedUpdate, train
 
 from .conftest import TINY
 
@@ -31,6 +32,34 @@ def test_a_two_update_run_writes_config_curve_checkpoint_policy_and_result(tiny_
     assert load_torch_state(out / "checkpoint.pt", KpbenchError)["iterations"] == 2
     timing = result["timing"]
     assert timing["update_seconds"] > 0 and timing["env_steps_per_second"] > 0
+    assert result["software"] == software.versions() and result["config"]["threads"] == {"update": 1, "rollout": 1}
+    assert result["config"]["source"] == "baselines/cheetah-joints.toml"
+    assert OnnxPolicy(out / "policy.onnx").metadata["software"]["mujoco"] == software.versions()["mujoco"]
+
+
+class _Actor5:  # rsl-rl-lib 5.0.1-5.5.1
+    def as_onnx(self, verbose):
+        return ("5.x", verbose)
+
+
+class _Actor6:  # rsl-rl-lib 5.5.2 and 6.x
+    def as_onnx(self):
+        return "6.x"
+
+
+def test_the_export_takes_either_as_onnx_signature():
+    assert exportable_actor(_Actor5()) == ("5.x", False) and exportable_actor(_Actor6()) == "6.x"
+
+
+def test_the_update_runs_on_the_configured_threads_and_the_caller_gets_its_own_back():
+    seen = []
+    before = torch.get_num_threads()
+    timed = TimedUpdate(lambda: seen.append(torch.get_num_threads()), update_threads=2, rollout_threads=1)
+    assert torch.get_num_threads() == 1  # the rollout's
+    timed()
+    assert seen == [2] and torch.get_num_threads() == 1 and timed.seconds > 0
+    timed.restore()
+    assert torch.get_num_threads() == before
 
 
 def test_the_onnx_policy_acts_as_the_torch_actor_does(tiny_run):
