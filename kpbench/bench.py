@@ -15,7 +15,7 @@ from collections.abc import Callable, Iterable
 import numpy as np
 from tqdm import tqdm
 
-from kpbench import glbackend
+from kpbench import glbackend, software
 from kpbench.backgrounds import BACKGROUNDS
 from kpbench.env import make
 from kpbench.fileio import atomic_path
@@ -217,8 +217,8 @@ def machine() -> dict:
 
 
 def write_report(path: str, rows: list[dict], **settings) -> None:
-    """A benchmark's JSON file: the machine, the settings it ran with, then its rows."""
-    report = {"machine": machine(), **settings, "rows": rows}
+    """A benchmark's JSON file: the machine and software, the settings it ran with, then its rows."""
+    report = {"machine": machine(), "software": software.versions(), **settings, "rows": rows}
     with atomic_path(path) as temporary:
         temporary.write_text(json.dumps(report, indent=2))
 

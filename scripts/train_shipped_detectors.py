@@ -93,6 +93,7 @@ def heldout_frames(domain: str, runs: Path) -> Path:
 
 def write_card(name: str, runs: Path) -> None:
     """The card's quality report, computed afresh; textured detectors also on held-out textures."""
+    from kpbench import software
     from kpbench.datasets import resolve, schema
     from kpbench.detector import evaluate, weights
     from kpbench.fileio import atomic_path
@@ -106,6 +107,7 @@ def write_card(name: str, runs: Path) -> None:
         heldout = heldout_frames(name.split("-")[0], runs)
         report = evaluate.evaluate(detector, train_split, evaluate.Split.load(heldout, "all"))
         card["quality_on_heldout_textures"] = {"dataset_sha256": schema.file_sha256(heldout), **report}
+    card["software"] = software.versions()  # what the quality above was computed with
     with atomic_path(folder / "detector.json") as temporary:
         temporary.write_text(json.dumps(card, indent=2))
     print(f"{name}: error % of width {card['quality']['error_pct_of_width']}")

@@ -26,14 +26,18 @@ def resolve(name_or_path: str | os.PathLike) -> Path:
     path = Path(name_or_path)
     if path.suffix == ".h5" or path.exists():
         return path
-    entries = catalogue.load()
-    catalogue.lookup(str(name_or_path), entries)
+    entry = catalogue.lookup(str(name_or_path), catalogue.load())
     cached = catalogue.cache_path(str(name_or_path))
     if not cached.exists():
-        raise DatasetError(
-            f"dataset {name_or_path!r} is not in the cache ({cached}): run `kpbench data get {name_or_path}`"
-        )
+        raise DatasetError(f"dataset {name_or_path!r} is not in the cache ({cached}): run `{get_command(entry)}`")
     return cached
+
+
+def get_command(entry: catalogue.Entry) -> str:
+    """The command that puts ``entry`` in the cache: a download where a URL is known, else a
+    local collection."""
+    downloadable = entry.urls or os.environ.get("KPBENCH_DATA_URL")
+    return f"kpbench data get {entry.name}" + ("" if downloadable else " --generate")
 
 
 def load(name_or_path: str | os.PathLike, split: str = "train", kind: str = "torch"):
@@ -134,5 +138,9 @@ def publish(path: str | os.PathLike, urls: tuple[str, ...] = ()) -> dict[str, An
         "state_sha256": info["state_sha256"],
         "size": path.stat().st_size,
         "frames": info["frames"],
-        "attributes": {k: info[k] for k in ("task_id", "background", "keypoint_names", "episodes", "kpbench_version")},
+        "attributes": {
+            k: info[k]
+            for k in ("task_id", "background", "keypoint_names", "episodes", "kpbench_version", "software")
+            if k in info
+        },
     }

@@ -20,7 +20,7 @@ import h5py
 import numpy as np
 from tqdm import tqdm
 
-from kpbench import registry
+from kpbench import registry, software
 from kpbench.datasets import schema, sources
 from kpbench.env import make
 from kpbench.fileio import atomic_path, remove_stale_temporaries
@@ -174,6 +174,7 @@ def _merge(plan: Plan, shard_paths: list[str], out: Path) -> None:
                     "command": plan.command,
                     "plan": dataclasses.asdict(plan),
                     "state_sha256": schema.state_digest(arrays),
+                    "software": software.versions(),
                 },
             )
             env.close()

@@ -71,6 +71,9 @@ ATTRIBUTES = (
     "plan",
     "state_sha256",
 )
+# Written by every collection, absent from files made before they were introduced.
+OPTIONAL_ATTRIBUTES = ("software",)  # the versions that made it (kpbench.software)
+JSON_ATTRIBUTES = ("render_settings", "plan", "software")
 
 
 class DatasetError(KpbenchError):
@@ -105,7 +108,7 @@ def write_attributes(file: h5py.File, attributes: dict[str, Any]) -> None:
     missing = set(ATTRIBUTES) - set(attributes)
     if missing:
         raise ValueError(f"dataset attributes missing: {sorted(missing)}")
-    for name in ATTRIBUTES:
+    for name in (*ATTRIBUTES, *(a for a in OPTIONAL_ATTRIBUTES if a in attributes)):
         value = attributes[name]
         file.attrs[name] = json.dumps(value) if isinstance(value, dict) else value
 
@@ -117,7 +120,7 @@ def read_attributes(file: h5py.File) -> dict[str, Any]:
             value = [v.decode() if isinstance(v, bytes) else v for v in value.tolist()]
         elif isinstance(value, np.generic):
             value = value.item()
-        if name in ("render_settings", "plan"):
+        if name in JSON_ATTRIBUTES:
             value = json.loads(value)
         info[name] = value
     return info

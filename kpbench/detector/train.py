@@ -21,11 +21,12 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from kpbench import software
 from kpbench.datasets import resolve, schema
 from kpbench.detector import evaluate, weights
 from kpbench.detector.model import DetectorConfig, KeypointDetector
 from kpbench.detector.pictures import overlay_grid, reconstruction_grid
-from kpbench.fileio import atomic_path
+from kpbench.fileio import atomic_path, portable_path
 from kpbench.media import save_png
 
 
@@ -138,8 +139,9 @@ def train(
             "seconds": round(time.perf_counter() - began, 1),
             "frames_per_second": round((steps - start) * batch_size / max(time.perf_counter() - began, 1e-9), 1),
         },
-        "dataset": {"path": str(path), "name": path.stem, "sha256": schema.file_sha256(path)},
+        "dataset": {"path": portable_path(path), "name": path.stem, "sha256": schema.file_sha256(path)},
         "quality": report,
+        "software": software.versions(),
     }
     weights.save(detector, out, card)
     save_png(out / "overlays.png", overlay_grid(detector, sample))

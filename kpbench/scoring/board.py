@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from kpbench import registry
+from kpbench import registry, software
 from kpbench.scoring import metrics
 from kpbench.scoring.schema import Track, track_of, validate
 
@@ -30,6 +30,10 @@ class Submission:
     @property
     def is_reference(self) -> bool:
         return bool(self.data.get("reference"))
+
+    @property
+    def software(self) -> dict[str, str | None]:
+        return self.data.get("software") or {}
 
 
 @dataclass
@@ -120,3 +124,21 @@ def _improvement(entry: Entry, tasks: list[str], references: list[Submission], t
         return None
     x, y = [p[0] for p in pairs], [p[1] for p in pairs]
     return metrics.bootstrap_interval(metrics.probability_of_improvement, x, y, reps=reps)
+
+
+def simulator_warnings(submissions: list[Submission]) -> list[str]:
+    """One line per submission whose MuJoCo or dm_control version differs from the reference
+    entries' (or is not stated): its returns may come from other dynamics."""
+    references = [s for s in submissions if s.is_reference]
+    if not references:
+        return []
+    reference = references[0].software
+    warnings = []
+    for submission in submissions:
+        differences = software.simulator_differences(submission.software, reference)
+        if differences:
+            warnings.append(
+                f"{submission.path.name} ({submission.method}): {', '.join(differences)}; "
+                "MuJoCo releases can change the dynamics, so its returns may not compare with the reference's"
+            )
+    return warnings

@@ -13,10 +13,25 @@ import os
 from collections import defaultdict
 from pathlib import Path
 
+from kpbench import software
+from kpbench.errors import KpbenchError
 from kpbench.fileio import atomic_path
 from kpbench.scoring.schema import MIN_SEEDS, SCHEMA_VERSION
 
 METHOD = "PPO (rsl-rl, the study's Table 1)"
+
+
+def common_software(results: list[dict]) -> dict[str, str | None]:
+    """The versions the results were made with: each package's version where all agree, else the
+    versions joined by " / ". Results made on different simulators are refused: their returns
+    come from different dynamics and cannot be one entry."""
+    versions: dict[str, str | None] = {}
+    for name in software.RECORDED:
+        found = sorted({str(r.get("software", {}).get(name)) for r in results})
+        if name in software.SIMULATOR and len(found) > 1:
+            raise KpbenchError(f"reference results were made with {name} {', '.join(found)}: re-run them on one")
+        versions[name] = " / ".join(found) if found != ["None"] else None
+    return versions
 
 
 def submission(results: str | os.PathLike, out: str | os.PathLike, budget: int | None = None) -> dict:
@@ -57,6 +72,7 @@ def submission(results: str | os.PathLike, out: str | os.PathLike, budget: int |
         "(lr 3e-4, gamma 0.99, 2x256 ReLU, 4,000 steps per update, clip 0.2, entropy 1e-4, observation "
         "normalization); evaluation return = mean of 10 deterministic episodes per training seed.",
         "reference": True,
+        "software": common_software([r for task_runs in runs.values() for r in task_runs]),
         "results": entries,
     }
     with atomic_path(out) as temporary:

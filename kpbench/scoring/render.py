@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from kpbench import software
 from kpbench.fileio import atomic_path
 from kpbench.scoring.board import Entry, Rejected
 from kpbench.scoring.metrics import METRICS
@@ -33,7 +34,7 @@ def _seeds(entry: Entry) -> str:
     return ", ".join(f"{task.rsplit('-v', 1)[0]} ({len(s)})" for task, s in sorted(entry.scores.items()))
 
 
-COLUMNS = ["rank", "method", *METRICS, "P(> PPO joints)", "tasks (seeds)", "verified"]
+COLUMNS = ["rank", "method", *METRICS, "P(> PPO joints)", "tasks (seeds)", "simulator", "verified"]
 
 
 def _rows(entries: list[Entry]) -> list[list[str]]:
@@ -44,13 +45,14 @@ def _rows(entries: list[Entry]) -> list[list[str]]:
             *(_interval(e.metrics[name]) for name in METRICS),
             _probability(e.improvement),
             _seeds(e),
+            software.simulator_label(e.submission.software),
             MARKS[e.all_verified],
         ]
         for rank, e in enumerate(entries, 1)
     ]
 
 
-def markdown(board: Board, rejected: list[Rejected]) -> str:
+def markdown(board: Board, rejected: list[Rejected], warnings: list[str] = ()) -> str:
     lines = [
         "# kpbench leaderboard",
         "",
@@ -66,6 +68,12 @@ def markdown(board: Board, rejected: list[Rejected]) -> str:
         lines += ["", f"## {track.name}", "", "| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
         lines += ["| " + " | ".join(row) + " |" for row in _rows(entries)]
         lines += ["", f"![{track.name}](plots/{track.slug}-intervals.png)"]
+    lines += ["", "## Simulator versions", ""]
+    lines.append(
+        "Each entry's MuJoCo and dm_control, as its submission states them. Entries made with other "
+        "versions than the reference entries':"
+    )
+    lines += [""] + ([f"- ⚠ {w}" for w in warnings] or ["None."])
     lines += ["", "## Rejected submissions", ""]
     if not rejected:
         lines.append("None.")
@@ -159,7 +167,7 @@ PAGE_SCRIPT = """document.querySelectorAll('table.board').forEach(function(t){
   rows.forEach(function(r){t.tBodies[0].appendChild(r);});});});});"""
 
 
-def page(board: Board, rejected: list[Rejected], svgs: dict[str, list[str]]) -> str:
+def page(board: Board, rejected: list[Rejected], svgs: dict[str, list[str]], warnings: list[str] = ()) -> str:
     parts = [
         "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>kpbench leaderboard</title>",
         f"<style>{PAGE_STYLE}</style></head><body><h1>kpbench leaderboard</h1>",
@@ -181,6 +189,11 @@ def page(board: Board, rejected: list[Rejected], svgs: dict[str, list[str]]) -> 
             ]
             parts.append("<tr>" + "".join(cells) + "</tr>")
         parts.append("</tbody></table><div class='charts'>" + "".join(svgs.get(track.slug, [])) + "</div>")
+    parts.append("<h2>Simulator versions</h2><p>Entries made with other MuJoCo or dm_control versions than the ")
+    parts.append("reference entries':</p>")
+    parts.append(
+        "<ul>" + "".join(f"<li>⚠ {html.escape(w)}</li>" for w in warnings) + "</ul>" if warnings else "<p>None.</p>"
+    )
     parts.append("<h2>Rejected submissions</h2>")
     if not rejected:
         parts.append("<p>None.</p>")
@@ -191,10 +204,11 @@ def page(board: Board, rejected: list[Rejected], svgs: dict[str, list[str]]) -> 
     return "".join(parts)
 
 
-def write(board: Board, rejected: list[Rejected], out: Path) -> list[Path]:
+def write(board: Board, rejected: list[Rejected], out: Path, warnings: list[str] = ()) -> list[Path]:
     svgs = plots(board, out / "plots")
     written = []
-    for name, text in (("README.md", markdown(board, rejected)), ("index.html", page(board, rejected, svgs))):
+    pages = (("README.md", markdown(board, rejected, warnings)), ("index.html", page(board, rejected, svgs, warnings)))
+    for name, text in pages:
         with atomic_path(out / name) as temporary:
             temporary.write_text(text, encoding="utf-8")
         written.append(out / name)

@@ -5,6 +5,7 @@ A submission is one JSON file (``leaderboard/submissions/*.json``; a full exampl
 
     {"schema_version": 1, "method": "...", "authors": ["..."], "code_url": "https://...",
      "description": "...",
+     "software": {"mujoco": "4.0.1", "dm_control": "1.0.52", ...},  (optional)
      "results": {
         "walker-learned-kp-v1": {
            "env_steps": 1000000,
@@ -13,6 +14,10 @@ A submission is one JSON file (``leaderboard/submissions/*.json``; a full exampl
                       "curve": [[100000, 210.0], [200000, 350.2]]}, (optional)
                      ...]},
         "walker-learned-kp-textured-heldout-v0": {"trained_on": "walker-learned-kp-textured-v0", ...}}}
+
+``software`` (optional, recommended): the versions the results were made with, as
+``kpbench.software.versions()`` gives them; the board shows each entry's MuJoCo and dm_control and
+warns where they differ from the reference entries' (a MuJoCo release can change the dynamics).
 
 ``return``: the mean evaluation return of that training seed (dm_control scale, 0-1000). Results on
 ``*-textured-heldout`` ids form the generalization track and must say ``trained_on`` the
@@ -90,6 +95,8 @@ def validate(data: Any, source: str) -> list[str]:
         problem("schema_version", f"is {data['schema_version']}; this scorer reads version {SCHEMA_VERSION}")
     if isinstance(data.get("authors"), list) and not all(isinstance(a, str) for a in data["authors"]):
         problem("authors", "must be a list of strings")
+    if "software" in data:
+        _validate_software(data["software"], problem)
     if isinstance(data.get("results"), dict):
         if not data["results"]:
             problem("results", "no results; give at least one task id")
@@ -98,6 +105,25 @@ def validate(data: Any, source: str) -> list[str]:
                 task_id, result, lambda field, message, t=task_id: problem(f"results.{t}.{field}", message)
             )
     return problems
+
+
+MAX_VERSION_LENGTH = 64
+
+
+def _validate_software(software: Any, problem) -> None:
+    """Optional ``software``: package -> version it was made with (``kpbench.software.versions()``)."""
+    fix = 'give package names and version strings, e.g. {"mujoco": "4.0.1", "dm_control": "1.0.52"}'
+    if not isinstance(software, dict):
+        problem("software", f"must be an object; {fix}")
+        return
+    for name, version in software.items():
+        if len(name) > MAX_VERSION_LENGTH or not (
+            version is None or (isinstance(version, str) and len(version) <= MAX_VERSION_LENGTH)
+        ):
+            problem(
+                f"software.{name[:MAX_VERSION_LENGTH]}",
+                f"must be a version string of at most {MAX_VERSION_LENGTH} characters; {fix}",
+            )
 
 
 def _validate_result(task_id: str, result: Any, problem) -> None:

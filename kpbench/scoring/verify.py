@@ -72,9 +72,19 @@ def load_cache(out: Path) -> dict:
     return json.loads(path.read_text()) if path.is_file() else {}
 
 
-def verify(submissions: list[Submission], out: Path, episodes: int = 10, log=print) -> dict:
-    """Re-evaluates every result with policies; returns and writes the updated cache."""
-    cache = load_cache(out)
+def load_marks(folders: list[Path]) -> dict:
+    """The marks kept in each folder's ``verification.json``, later folders' over earlier ones:
+    a board written outside ``leaderboard/`` shows the marks kept there."""
+    marks: dict = {}
+    for folder in dict.fromkeys(Path(f).resolve() for f in folders):
+        marks.update(load_cache(folder))
+    return marks
+
+
+def verify(submissions: list[Submission], out: Path, episodes: int = 10, log=print, marks: dict | None = None) -> dict:
+    """Re-evaluates every result with policies; returns the updated marks (``marks``, default
+    ``out``'s) and writes them to ``out``."""
+    cache = dict(load_cache(out) if marks is None else marks)
     for submission in submissions:
         record = {}
         for task_id in submission.data["results"]:

@@ -5,6 +5,7 @@ import sys
 import pytest
 
 from kpbench import cli, datasets
+from kpbench.datasets import DatasetError
 
 DATA_COMMANDS = ["collect", "list", "get", "verify", "publish", "bench"]
 
@@ -65,3 +66,11 @@ def test_get_without_a_url_says_how_to_generate():
     result = kpbench_cli("data", "get", "walker-black-10k-v0")
     assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1
     assert "kpbench data get walker-black-10k-v0 --generate" in result.stderr
+
+
+def test_loading_a_dataset_not_in_the_cache_names_the_command_that_gets_it(monkeypatch):
+    with pytest.raises(DatasetError, match=r"run `kpbench data get walker-black-10k-v0 --generate`$"):
+        datasets.load("walker-black-10k-v0")  # no URL is published yet: only a local collection gets it
+    monkeypatch.setenv("KPBENCH_DATA_URL", "https://mirror.example.org/kpbench")
+    with pytest.raises(DatasetError, match=r"run `kpbench data get walker-black-10k-v0`$"):
+        datasets.load("walker-black-10k-v0")

@@ -5,7 +5,7 @@ import h5py
 import numpy as np
 import pytest
 
-from kpbench import datasets
+from kpbench import datasets, software
 from kpbench.datasets import DatasetError, schema
 
 
@@ -21,6 +21,8 @@ def test_layout_and_attributes(small_dataset):
     assert info["schema_version"] == schema.SCHEMA_VERSION and info["task_id"] == "walker-joints-textured-v0"
     assert info["background"] == "textured" and info["render_settings"]["camera"] == "side"
     assert len(info["keypoint_names"]) == 8 and info["sources"] == ["random", "pose"]
+    assert info["software"] == software.versions()
+    assert datasets.publish(small_dataset)["attributes"]["software"] == software.versions()  # the catalogue's card
 
 
 def test_truncated_file_is_one_line(dataset_copy):

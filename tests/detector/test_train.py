@@ -3,6 +3,7 @@ import math
 
 import pytest
 
+from kpbench import software
 from kpbench.detector import weights
 from kpbench.detector.model import DetectorConfig
 from kpbench.detector.train import learning_rate, train
@@ -39,6 +40,8 @@ def test_a_short_run_lowers_the_loss_resumes_and_writes_a_card(small_dataset, tm
     assert after["quality"]["heldout_reconstruction_loss"] < first_loss
     card = json.loads((out / weights.CONFIG).read_text())
     assert card["dataset"]["name"] == "small" and len(card["dataset"]["sha256"]) == 64
+    assert card["dataset"]["path"] == "small.h5"  # outside the working folder: the name alone
+    assert card["software"] == software.versions()
     assert set(card["quality"]["error_pct_of_width"]) == {"detector", "mean_pose", "random_init", "pca20"}
     assert weights.load_checkpoint(out / "checkpoint.pt")["step"] == 60  # resumed from step 1
     assert (out / "overlays.png").exists() and (out / "reconstructions.png").exists()

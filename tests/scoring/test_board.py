@@ -1,10 +1,13 @@
 import hashlib
+import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from kpbench.cli import main
 from kpbench.scoring import board, metrics
+from kpbench.scoring import cli as scoring_cli
 
 from .conftest import submission
 
@@ -43,8 +46,7 @@ def test_a_broken_submission_is_listed_and_never_stops_the_others(write, tmp_pat
     write("good.json", submission("Good"))
     write("broken.json", "{not json")
     write("invalid.json", submission("Invalid", {"walker-joints-v0": [1.0, 2.0]}))
-    out = tmp_path / "submissions" / ".."
-    assert main(["score", "--out", str(out)]) == 2
+    assert main(["score", "--submissions", str(tmp_path / "submissions"), "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "rejected: broken.json: not readable JSON" in err
     assert "rejected: invalid.json: results.walker-joints-v0.seeds: 2 seed(s)" in err
@@ -56,9 +58,9 @@ def test_a_broken_submission_is_listed_and_never_stops_the_others(write, tmp_pat
 def test_the_same_submissions_give_byte_identical_outputs(write, tmp_path):
     write("a.json", submission("A", reference=True))
     write("b.json", submission("B", {"cheetah-true-kp-v0": [100.0, 200, 300, 400, 500]}))
-    assert main(["score", "--out", str(tmp_path)]) == 0
+    assert main(["score", "--submissions", str(tmp_path / "submissions"), "--out", str(tmp_path)]) == 0
     first = _digests(tmp_path)
-    assert main(["score", "--out", str(tmp_path)]) == 0
+    assert main(["score", "--submissions", str(tmp_path / "submissions"), "--out", str(tmp_path)]) == 0
     assert _digests(tmp_path) == first
     names = {str(p) for p in first}
     assert {
@@ -79,3 +81,36 @@ def test_the_joints_twin_is_the_current_joints_task_whatever_the_version(write):
     (kp,) = {t.name: e for t, e in board.score(accepted, {}, reps=50).items()}["learned-kp · black · 1M"]
     # against the reference's walker-joints runs (70, 65, 80): 70 ties 70, beats 65; 80 ties 80, ...
     assert kp.improvement[0] == pytest.approx(7 / 9)
+
+
+def test_each_entry_shows_its_simulator_and_a_different_one_is_warned_about(write, tmp_path, capsys):
+    reference = {"mujoco": "4.0.1", "dm_control": "1.0.52", "torch": "2.13.0"}
+    write("ppo.json", submission("PPO", reference=True, software=reference))
+    write("same.json", submission("Same", software={**reference, "torch": "2.14.0"}))
+    write("older.json", submission("Older", software={**reference, "mujoco": "3.3.0"}))
+    write("silent.json", submission("Silent"))
+    assert main(["score", "--submissions", str(tmp_path / "submissions"), "--out", str(tmp_path / "board")]) == 0
+    err = capsys.readouterr().err
+    assert "warning: older.json (Older): mujoco 3.3.0 (reference 4.0.1);" in err
+    assert "warning: silent.json (Silent): mujoco not stated (reference 4.0.1), dm_control not stated" in err
+    assert "same.json" not in err and "ppo.json" not in err
+    readme = (tmp_path / "board" / "README.md").read_text()
+    assert "| mujoco 3.3.0, dm_control 1.0.52 | - |" in readme and "| not stated | - |" in readme
+    assert "- ⚠ older.json (Older): mujoco 3.3.0" in readme
+    assert "mujoco 3.3.0 (reference 4.0.1)" in (tmp_path / "board" / "index.html").read_text()
+
+
+def test_a_board_written_elsewhere_reads_the_leaderboard_s_submissions_and_keeps_their_marks(
+    write, tmp_path, monkeypatch
+):
+    path = write("ppo.json", submission("PPO", reference=True))
+    (accepted,), _ = board.load([path])
+    statuses = {"cheetah-joints-v0": "verified", "walker-joints-v0": "verified"}
+    marks = {accepted.sha256: {"file": "ppo.json", "results": {t: {"status": s} for t, s in statuses.items()}}}
+    (tmp_path / "verification.json").write_text(json.dumps(marks))
+    monkeypatch.chdir(tmp_path.parent)
+    monkeypatch.setattr(scoring_cli, "SUBMISSIONS", Path(tmp_path.name, "submissions"))
+    elsewhere = tmp_path.parent / "preview"
+    assert main(["score", "--out", str(elsewhere)]) == 0  # a new folder, no submissions of its own
+    assert "| 1 | PPO |" in (elsewhere / "README.md").read_text()
+    assert "| ✓ |" in (elsewhere / "README.md").read_text()

@@ -1,14 +1,20 @@
 import json
 
+import pytest
+
+from kpbench.errors import KpbenchError
 from kpbench.scoring.reference import submission
 from kpbench.scoring.schema import validate
 
+SOFTWARE = {"kpbench": "0.1.0", "mujoco": "4.0.1", "dm_control": "1.0.52", "gymnasium": "1.4.0", "torch": "2.13.0"}
 
-def _results(folder, task, steps, means):
+
+def _results(folder, task, steps, means, software=None):
     folder.mkdir(parents=True, exist_ok=True)
     for seed, (early, final) in enumerate(means):
         evaluations = [{"env_steps": 300_000, "mean": early}, {"env_steps": steps, "mean": final}]
         data = {"task": {"id": task}, "seed": seed, "env_steps": steps, "evaluations": evaluations}
+        data["software"] = {**SOFTWARE, "rsl-rl-lib": "6.1.0", "onnxruntime": "1.32.0", **(software or {})}
         (folder / f"{task}-seed{seed}.json").write_text(
             json.dumps({**data, "policy": f"../policies/{task}-{seed}.onnx"})
         )
@@ -17,11 +23,12 @@ def _results(folder, task, steps, means):
 def test_the_reference_submission_at_final_and_at_a_shorter_budget(tmp_path):
     results = tmp_path / "baselines" / "results"
     _results(results, "cheetah-joints-v0", 1_000_000, [(100, 500), (120, 520), (90, 480)])
-    _results(results, "cheetah-learned-kp-v0", 300_000, [(200, 200), (210, 210), (190, 190)])
+    _results(results, "cheetah-learned-kp-v0", 300_000, [(200, 200), (210, 210), (190, 190)], {"rsl-rl-lib": "5.5.1"})
     _results(results, "walker-joints-v0", 1_000_000, [(100, 700), (100, 800)])  # 2 seeds: not yet
     out = tmp_path / "leaderboard" / "submissions" / "ppo.json"
     final = submission(results, out)
     assert validate(final, "ppo.json") == [] and final["reference"]
+    assert final["software"] == {**SOFTWARE, "rsl-rl-lib": "5.5.1 / 6.1.0", "onnxruntime": "1.32.0"}
     assert sorted(final["results"]) == ["cheetah-joints-v0", "cheetah-learned-kp-v0"]
     joints = final["results"]["cheetah-joints-v0"]
     assert joints["env_steps"] == 1_000_000 and [s["return"] for s in joints["seeds"]] == [500, 520, 480]
@@ -34,3 +41,12 @@ def test_the_reference_submission_at_final_and_at_a_shorter_budget(tmp_path):
     assert [s["return"] for s in early["results"]["cheetah-joints-v0"]["seeds"]] == [100, 120, 90]
     assert all("policy" not in s for s in early["results"]["cheetah-joints-v0"]["seeds"])
     assert validate(early, "early.json") == []
+
+
+def test_results_made_on_two_simulators_cannot_be_one_reference_entry(tmp_path):
+    results = tmp_path / "results"
+    _results(results, "cheetah-joints-v0", 1_000_000, [(100, 500), (120, 520), (90, 480)])
+    _results(results, "walker-joints-v0", 1_000_000, [(100, 700), (100, 800), (1, 2)], {"mujoco": "3.3.0"})
+    with pytest.raises(KpbenchError, match=r"made with mujoco 3\.3\.0, 4\.0\.1: re-run them on one"):
+        submission(results, tmp_path / "ppo.json")
+    assert not (tmp_path / "ppo.json").exists()

@@ -62,6 +62,14 @@ CASES = {
         "seeds[0].return: must be a number, got 'high'",
     ),
     "schema version": (lambda d: d.update({"schema_version": 2}), "schema_version: is 2; this scorer reads version 1"),
+    "software not an object": (
+        lambda d: d.update({"software": "mujoco 4"}),
+        "bad.json: software: must be an object; give package names and version strings",
+    ),
+    "software version not a string": (
+        lambda d: d.update({"software": {"mujoco": 4.0, "dm_control": "x" * 65}}),
+        "bad.json: software.mujoco: must be a version string of at most 64 characters",
+    ),
     "generalization without trained_on": (
         lambda d: d["results"].update({"walker-learned-kp-textured-heldout-v0": d["results"]["walker-joints-v0"]}),
         "trained_on: generalization results must be trained on walker-learned-kp-textured-v0, got None",
