@@ -35,27 +35,33 @@ setup(
         "kpbench.detector": ["shipped/*/detector.*"],
         "kpbench.baselines": ["*.toml"],
     },
+    # Every range stops at the next release that may break kpbench: the next major, or the next
+    # minor where a project breaks minors (MuJoCo changes dynamics in minors, rsl-rl its API).
+    # requirements-lock.txt pins the exact versions tested; scripts/setup.sh installs those.
     install_requires=[
-        "dm-control>=1.0.20",
-        "mujoco>=3.1",
-        "gymnasium>=1.0",
-        "numpy>=1.24",
-        "h5py>=3.8",
-        "opencv-python-headless>=4.8",
+        "dm-control>=1.0.20,<1.1",
+        "mujoco>=3.1,<4.1",
+        "gymnasium>=1.0,<2",
+        "numpy>=1.24,<3",
+        "h5py>=3.8,<4",
+        "opencv-python-headless>=4.8,<6",
         # Install the CPU build first (pip install torch==2.13.0); a bare "torch" pulls a CUDA build.
-        "torch>=2.6",
-        "rsl-rl-lib>=5.0",
-        "tqdm>=4.60",
-        "safetensors>=0.4",
-        "onnxruntime>=1.17",
-        "onnx>=1.15",
-        "matplotlib>=3.7",  # learning curves and leaderboard charts
-        "tomli>=2; python_version < '3.11'",
+        "torch>=2.6,<3",
+        # 5.0.1-5.5.1 take as_onnx(verbose), 5.5.2 and 6.x as_onnx(); kpbench handles both.
+        "rsl-rl-lib>=5.0.1,<6.2",
+        "tensordict>=0.7,<1",  # rsl-rl's observations (TensorDict), which kpbench builds itself
+        "tensorboard>=2.14,<3",  # training logs (torch.utils.tensorboard)
+        "tqdm>=4.60,<5",
+        "safetensors>=0.4,<1",
+        "onnxruntime>=1.17,<2",
+        "onnx>=1.15,<2",
+        "matplotlib>=3.7,<4",  # learning curves and leaderboard charts
+        "tomli>=2,<3; python_version < '3.11'",
     ],
     extras_require={
         # Ray is in the test extra too: the sweep test starts a real local Ray instance.
-        "test": ["pytest>=8", "pytest-timeout>=2.2", "ruff>=0.5", "ray>=2.9"],
-        "ray": ["ray>=2.9"],
+        "test": ["pytest>=8,<10", "pytest-timeout>=2.2,<3", "ruff>=0.5,<0.18", "ray>=2.9,<3"],
+        "ray": ["ray>=2.9,<3"],
     },
     entry_points={"console_scripts": ["kpbench=kpbench.cli:main"]},
     classifiers=[

@@ -14,6 +14,7 @@ import kpbench
 from kpbench import media
 from kpbench.backgrounds import BACKGROUNDS
 from kpbench.errors import KpbenchError
+from kpbench.fileio import portable_argument
 from kpbench.observations import PROVIDERS
 from kpbench.tasks import DOMAINS
 
@@ -227,7 +228,8 @@ def _detector_train(args: argparse.Namespace) -> None:
     torch.set_num_threads(args.threads)
     sigma = {} if args.sigma is None else {"sigma": args.sigma}
     config = DetectorConfig(keypoints=args.keypoints, arch=args.arch, conditional=args.conditional, **sigma)
-    command = " ".join(["kpbench", "detector", "train", *sys.argv[3:]]) if len(sys.argv) > 3 else ""
+    arguments = [portable_argument(a) for a in sys.argv[3:]]
+    command = " ".join(["kpbench", "detector", "train", *arguments]) if arguments else ""
     card = train(
         args.dataset,
         args.out,

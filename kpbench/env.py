@@ -13,7 +13,7 @@ import numpy as np
 from gymnasium import spaces
 
 from kpbench import backgrounds, registry
-from kpbench.errors import InvalidActionError
+from kpbench.errors import InvalidActionError, UnknownArgumentError
 from kpbench.observations import PROVIDERS, StepView
 from kpbench.rendering import Renderer
 from kpbench.robot import Robot, add_keypoint_sites
@@ -57,7 +57,9 @@ class KeypointEnv(gym.Env):
         render_mode: str | None = "rgb_array",
         detector: str | None = None,
         include_confidence: bool = False,
+        **unknown: Any,
     ) -> None:
+        _refuse_unknown(task_id.id if isinstance(task_id, registry.TaskSpec) else task_id, unknown)  # gymnasium.make
         self.task_spec = task_id if isinstance(task_id, registry.TaskSpec) else registry.spec(task_id)
         provider = PROVIDERS[self.task_spec.observation]
         if detector is not None:
@@ -234,9 +236,12 @@ class KeypointEnv(gym.Env):
 
 def make(task_id: str, **kwargs: Any) -> KeypointEnv:
     """Creates the env of ``task_id`` (e.g. ``"walker-true-kp"``, ``"cheetah-pixels-textured-v0"``)."""
-    unknown = sorted(set(kwargs) - set(ENV_KWARGS))
-    if unknown:
-        raise TypeError(
-            f"kpbench.make({task_id!r}): unknown keyword argument(s) {unknown}; accepted: {list(ENV_KWARGS)}"
-        )
+    _refuse_unknown(task_id, kwargs.keys() - set(ENV_KWARGS))  # before the id is looked up
     return KeypointEnv(registry.spec(task_id), **kwargs)
+
+
+def _refuse_unknown(task_id: str, unknown) -> None:
+    if unknown:
+        raise UnknownArgumentError(
+            f"kpbench.make({task_id!r}): unknown keyword argument(s) {sorted(unknown)}; accepted: {list(ENV_KWARGS)}"
+        )

@@ -17,3 +17,7 @@ class RenderBackendError(KpbenchError, RuntimeError):
 
 class InvalidActionError(KpbenchError, ValueError):
     """An action of the wrong shape, or with NaN or infinite entries."""
+
+
+class UnknownArgumentError(KpbenchError, TypeError):
+    """A keyword argument that ``kpbench.make`` (or ``gymnasium.make``) does not take."""

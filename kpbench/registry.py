@@ -156,4 +156,9 @@ def register_with_gymnasium() -> None:
 
     for task in REGISTRY.values():
         if task.gym_id not in gymnasium.registry:
-            gymnasium.register(id=task.gym_id, entry_point="kpbench.env:KeypointEnv", kwargs={"task_id": task.id})
+            gymnasium.register(
+                id=task.gym_id,
+                entry_point="kpbench.env:KeypointEnv",
+                kwargs={"task_id": task.id},
+                max_episode_steps=task.episode_steps,
+            )

@@ -1,40 +1,101 @@
 #!/usr/bin/env bash
-# Sets up kpbench in ./.venv: the CPU build of PyTorch first (a bare "torch" would pull a
-# multi-GB CUDA build), then kpbench and its test tools. Safe to run again; fast when done.
+# Sets up kpbench in ./.venv with the tested versions of requirements-lock.txt: the CPU build of
+# PyTorch first (a bare "torch" would pull a multi-GB CUDA build), then kpbench and its test tools,
+# every package at the version the lock names. Safe to run again; fast when done.
+#
+#   bash scripts/setup.sh          what the demo and kpbench need
+#   bash scripts/setup.sh --test   also what only the tests need (Debian's Chromium, as root)
+#
+#   KPBENCH_VENV=DIR      the virtual environment (default .venv)
+#   KPBENCH_LOCK=none     the newest versions setup.py allows instead of the lock (maintainers:
+#                         scripts/refresh_lock.sh)
+#   TORCH_INDEX=URL       where to find the CPU build of torch where this machine has none, e.g.
+#                         https://download.pytorch.org/whl/cpu
+#   KPBENCH_APT_WAIT=S    seconds to wait for another package manager to finish (default 600)
 set -euo pipefail
 cd "$(dirname "$0")/.."
+
+WITH_TESTS=0
+for arg in "$@"; do
+  case "$arg" in
+    --test) WITH_TESTS=1 ;;
+    *) echo "usage: bash scripts/setup.sh [--test]" >&2; exit 2 ;;
+  esac
+done
+VENV=${KPBENCH_VENV:-.venv}
+LOCK=${KPBENCH_LOCK:-requirements-lock.txt}
+APT_WAIT=${KPBENCH_APT_WAIT:-600}
+TORCH_VERSION=$(sed -n 's/^torch==//p' requirements-lock.txt)
 
 PYTHON=${PYTHON:-python3}
 "$PYTHON" -c 'import sys; sys.exit(sys.version_info < (3, 10))' || {
   echo "kpbench needs Python >= 3.10 (found $("$PYTHON" --version 2>&1)); set PYTHON=..." >&2; exit 1; }
 
+# apt-get, waiting (up to APT_WAIT seconds) while another package manager holds its locks, as
+# on a machine that runs unattended upgrades at boot; any other failure stops at once.
+apt_install() {
+  local log deadline=$((SECONDS + APT_WAIT))
+  log=$(mktemp)
+  until { apt-get -o DPkg::Lock::Timeout=30 update -qq && DEBIAN_FRONTEND=noninteractive \
+          apt-get -o DPkg::Lock::Timeout=30 install -y -qq "$@" >/dev/null; } 2>"$log"; do
+    if grep -qiE "could not get lock|unable to acquire|another process" "$log" && [ "$SECONDS" -lt "$deadline" ]; then
+      echo "another package manager holds apt's lock; waiting (up to ${APT_WAIT}s in all)"
+      sleep 10
+    else
+      cat "$log" >&2; rm -f "$log"
+      echo "could not install $* with apt-get (see above)" >&2
+      return 1
+    fi
+  done
+  rm -f "$log"
+}
+
+can_apt() { [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; }
+
 # Headless rendering uses Mesa's EGL; install it where it is missing and we may.
 if ! ldconfig -p 2>/dev/null | grep -q 'libEGL.so.1 '; then
-  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+  if can_apt; then
     echo "installing Mesa EGL (libegl1 libegl-mesa0 libgl1-mesa-dri)"
-    apt-get update -qq && apt-get install -y -qq libegl1 libegl-mesa0 libgl1-mesa-dri >/dev/null
+    apt_install libegl1 libegl-mesa0 libgl1-mesa-dri
   else
     echo "warning: no libEGL found; rendering needs the Debian packages libegl1 libgl1-mesa-dri" >&2
   fi
 fi
 
-# The leaderboard test opens the generated page in headless Chromium (Debian's package).
-if ! command -v chromium >/dev/null && [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
-  echo "installing Debian's chromium (for the leaderboard page test)"
-  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null
+# Only the leaderboard page test needs a browser: it opens the page in headless Chromium.
+if [ "$WITH_TESTS" = 1 ] && ! command -v chromium >/dev/null; then
+  if can_apt; then
+    echo "installing Debian's chromium (for the leaderboard page test)"
+    apt_install chromium
+  else
+    echo "warning: no chromium; the leaderboard page test will be skipped" >&2
+  fi
 fi
 
-[ -x .venv/bin/python ] || "$PYTHON" -m venv .venv
+[ -x "$VENV/bin/python" ] || "$PYTHON" -m venv "$VENV"
 pip_install() {
   # Some machines list local package folders that do not exist; pip warns once per package.
-  .venv/bin/python -m pip --disable-pip-version-check -q install "$@" \
+  "$VENV/bin/python" -m pip --disable-pip-version-check -q install "$@" \
     2> >(grep -v "^WARNING: Location '.*' is ignored" >&2)
 }
-.venv/bin/python -c 'import torch' 2>/dev/null || pip_install torch==2.13.0
-# Reinstall whenever setup.py (and so the dependency list) changed since the last install.
-stamp=$(sha256sum setup.py | cut -c1-16)
-if [ "$(cat .venv/.kpbench-setup 2>/dev/null)" != "$stamp" ] || ! .venv/bin/kpbench --version >/dev/null 2>&1; then
-  pip_install -e ".[test]"
-  echo "$stamp" > .venv/.kpbench-setup
+if [ "$("$VENV/bin/python" -c 'import torch; print(torch.__version__.split("+")[0])' 2>/dev/null)" != "$TORCH_VERSION" ]; then
+  pip_install "torch==$TORCH_VERSION" ${TORCH_INDEX:+--index-url "$TORCH_INDEX"}
 fi
-echo "kpbench is set up in .venv ($(.venv/bin/kpbench --version))"
+
+if [ "$LOCK" = none ]; then
+  constraints=(--upgrade)  # the newest versions allowed (torch stays), setuptools included
+  inputs=(setup.py)
+else
+  constraints=(-c "$LOCK")
+  inputs=(setup.py "$LOCK")
+fi
+# Reinstall whenever the dependency list or the lock changed since the last install.
+stamp=$(cat "${inputs[@]}" | sha256sum | cut -c1-16)
+if [ "$(cat "$VENV/.kpbench-setup" 2>/dev/null)" != "$stamp" ] || ! "$VENV/bin/kpbench" --version >/dev/null 2>&1; then
+  # The build backend comes from the lock too: no build isolation, which would take the newest
+  # setuptools from the registry.
+  pip_install "${constraints[@]}" setuptools
+  pip_install "${constraints[@]}" --no-build-isolation -e ".[test]"
+  echo "$stamp" > "$VENV/.kpbench-setup"
+fi
+echo "kpbench is set up in $VENV ($("$VENV/bin/kpbench" --version); ${LOCK} versions)"

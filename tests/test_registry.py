@@ -4,7 +4,7 @@ import pytest
 
 import kpbench
 from kpbench import registry
-from kpbench.errors import UnknownTaskError
+from kpbench.errors import UnknownArgumentError, UnknownTaskError
 
 
 def test_matrix_is_generated_from_declarations():
@@ -83,6 +83,25 @@ def test_unknown_id_names_the_closest_ids(bad, suggestion):
 def test_unknown_kwargs_are_refused_by_name():
     with pytest.raises(TypeError, match="'frame_skip'"):
         kpbench.make("walker-joints", frame_skip=2)
+
+
+def test_unknown_kwargs_through_gymnasium_make_get_kpbench_s_message():
+    with pytest.raises(UnknownArgumentError, match=r"unknown keyword argument\(s\) \['frame_skip'\]; accepted"):
+        gymnasium.make("kpbench/walker-joints-v0", frame_skip=2)
+
+
+def test_gymnasium_make_knows_the_episode_length():
+    env = gymnasium.make("kpbench/cheetah-joints-v0")
+    try:
+        assert env.spec.max_episode_steps == kpbench.spec("cheetah-joints").episode_steps == 1000
+        env.reset(seed=0)
+        steps, done = 0, False
+        while not done:
+            _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+            steps, done = steps + 1, terminated or truncated
+        assert steps == 1000 and truncated and not terminated
+    finally:
+        env.close()
 
 
 def test_gymnasium_registration_matches_kpbench_make():
