@@ -223,26 +223,33 @@ def _detector_train(args: argparse.Namespace) -> None:
     import torch
 
     from kpbench.detector.model import DetectorConfig
-    from kpbench.detector.train import train
+    from kpbench.detector.train import Recipe, train
 
     torch.set_num_threads(args.threads)
     sigma = {} if args.sigma is None else {"sigma": args.sigma}
     config = DetectorConfig(keypoints=args.keypoints, arch=args.arch, conditional=args.conditional, **sigma)
+    recipe = Recipe(
+        equivariance=args.equivariance,
+        separation=args.separation,
+        concentration=args.concentration,
+        target=args.target,
+        teacher=args.teacher,
+        distill=args.distill,
+        init=args.init,
+    )
     arguments = [portable_argument(a) for a in sys.argv[3:]]
     command = " ".join(["kpbench", "detector", "train", *arguments]) if arguments else ""
     card = train(
         args.dataset,
         args.out,
-        config,
-        args.steps,
-        args.batch_size,
-        args.lr,
-        args.seed,
-        args.lr_schedule,
-        args.equivariance,
-        args.separation,
-        args.concentration,
-        args.eval_every,
+        None if args.init else config,  # a fine-tuning keeps its start's config
+        steps=args.steps,
+        batch_size=args.batch_size,
+        lr=args.lr,
+        seed=args.seed,
+        lr_schedule=args.lr_schedule,
+        recipe=recipe,
+        eval_every=args.eval_every,
         command=command,
     )
     print(json.dumps(card["quality"]["error_pct_of_width"], indent=2))
@@ -251,29 +258,26 @@ def _detector_train(args: argparse.Namespace) -> None:
 
 def _detector_eval(args: argparse.Namespace) -> None:
     from kpbench.datasets import resolve
+    from kpbench.datasets.reader import KeypointFrames
     from kpbench.detector import evaluate, weights
 
     detector, _ = weights.load(args.checkpoint)
     path = resolve(args.dataset)
-    if args.test_dataset:
-        test = evaluate.Split.load(resolve(args.test_dataset), "all")
-    else:
-        test = evaluate.Split.load(path, "test")
-    report = evaluate.evaluate(detector, evaluate.Split.load(path, "train"), test)
-    print(f"{'method':12} {'error % of width':>16}")
-    for name, value in report["error_pct_of_width"].items():
-        print(f"{name:12} {value:16.2f}")
-    jitter = report["jitter"]
-    print(
-        f"jitter: {jitter['still_px']:.2f} px when still (true {jitter['still_true_px']:.2f}), "
-        f"{jitter['moving_px']:.2f} px when moving (true {jitter['moving_true_px']:.2f}); "
-        f"held-out reconstruction loss {report['heldout_reconstruction_loss']:.5f}"
-    )
+    splits = {}
+    for item in args.split:
+        name, sep, dataset = item.partition("=")
+        if not sep or not name or not dataset:
+            raise KpbenchError(f"--split {item!r}: expected NAME=DATASET, e.g. policy=walker-black-policy-3k-v1")
+        splits[name] = resolve(dataset)
+    report = evaluate.quality(detector, path, splits, resolve(args.test_dataset) if args.test_dataset else None)
+    names = KeypointFrames(path, "train").info()["keypoint_names"]
+    print(evaluate.table(report, names))
     if args.json:
         from kpbench.fileio import atomic_path
 
         with atomic_path(args.json) as temporary:
             temporary.write_text(json.dumps(report, indent=2))
+        print(f"wrote {args.json}")
 
 
 def _detector_bench(args: argparse.Namespace) -> None:
@@ -322,6 +326,15 @@ def _add_detector_commands(commands) -> None:
     )
     p.add_argument("--separation", type=float, default=0.0, help="weight of the keypoint-overlap prior (default 0)")
     p.add_argument("--concentration", type=float, default=0.0, help="weight of the heatmap-variance prior (default 0)")
+    p.add_argument(
+        "--target",
+        choices=["frame", "black"],
+        default="frame",
+        help="what the decoder redraws: the frame, or the black re-render of its state (cross-background)",
+    )
+    p.add_argument("--teacher", metavar="DIR", help="distil this detector's keypoints on the black re-render")
+    p.add_argument("--distill", type=float, default=0.0, help="weight of the distillation loss (with --teacher)")
+    p.add_argument("--init", metavar="DIR", help="start from this detector's weights and config (fine-tuning)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--eval-every", type=int, default=1000, help="steps between evaluations and checkpoints")
     p.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
@@ -330,7 +343,8 @@ def _add_detector_commands(commands) -> None:
         "eval",
         help="keypoint quality beside three controls",
         description="Linear-regression keypoint error (% of width) on the test split, beside "
-        "the mean-pose, random-init and PCA-20 controls; jitter; held-out reconstruction loss.",
+        "the mean-pose, random-init and PCA-20 controls, and on any other frames (--split: policy rollouts, "
+        "held-out backgrounds); coverage of each true keypoint; jitter; held-out reconstruction loss.",
     )
     p.add_argument("checkpoint", help="a trained detector's folder or detector.safetensors")
     p.add_argument("--dataset", required=True, help="catalogue name or .h5 file")
@@ -338,6 +352,14 @@ def _add_detector_commands(commands) -> None:
         "--test-dataset",
         help="score on all of this file instead of --dataset's test split (e.g. frames on held-out textures); "
         "the regressor is still fitted on --dataset's train split",
+    )
+    p.add_argument(
+        "--split",
+        action="append",
+        default=[],
+        metavar="NAME=DATASET",
+        help="also score on all of DATASET (e.g. policy rollouts, held-out textures), the linear map fitted and "
+        "tested on disjoint halves of its episodes (repeatable)",
     )
     p.add_argument("--json", metavar="FILE", help="also write the report as JSON")
     p.set_defaults(run=_detector_eval)

@@ -2,7 +2,8 @@
 
     .venv/bin/python scripts/build_standard_datasets.py --out /some/dir [--only NAME ...]
 
-Collects each dataset into --out (about 20 s a black dataset and 30 s a textured one on 2 cores),
+Run it from the repository's folder: the v1 datasets' policy sources are its baselines/policies.
+Collects each dataset into --out (about 20 s a black 10k dataset and 30 s a textured one on 2 cores),
 then rewrites kpbench/datasets/catalogue.json with each file's sha256, size and state digest,
 keeping the URLs already listed. Upload the files, add their URLs, commit the catalogue.
 """
@@ -16,16 +17,89 @@ from pathlib import Path
 from kpbench import datasets
 from kpbench.datasets import catalogue
 
-# The mix: half random-action rollouts from dm_control's random initial states (the dynamics a
+# v0, the mix: half random-action rollouts from dm_control's random initial states (the dynamics a
 # learning agent starts from: flailing, falling, lying), half random poses within the joint
 # limits (the configurations of gaits that no untrained agent reaches). See docs/datasets.md.
+V0 = dict(frames=10000, sources=("random", "pose"), seed=0, episode_steps=250, shards=2)
+
+
+def _policy(domain: str, seed: int, noise: float, at: str = "") -> str:
+    return f"policy:baselines/policies/{domain}-joints-v0-seed{seed}{at}.onnx@{noise:g}"
+
+
+def _v1_train(domain: str) -> dict:
+    """v1 adds the frames policies see: the reference joints policies of seeds 0-2 (final, one
+    acting deterministically as it is evaluated) and of seed 0 at 300k steps, with action noise."""
+    policies = (
+        _policy(domain, 0, 0.3),
+        _policy(domain, 1, 0),
+        _policy(domain, 2, 0.3),
+        _policy(domain, 0, 0.3, "-300k"),
+    )
+    return dict(frames=30000, sources=("random", "pose", *policies), seed=0, episode_steps=250, shards=2)
+
+
+def _v1_policy_split(domain: str) -> dict:
+    """The policy split: seeds 3 and 4, never in a training set; final and at 300k steps,
+    deterministic and with noise; 500-step episodes, long enough to walk or run after getting up."""
+    policies = (
+        _policy(domain, 3, 0),
+        _policy(domain, 4, 0.3),
+        _policy(domain, 4, 0.3, "-300k"),
+        _policy(domain, 4, 0, "-300k"),
+    )
+    return dict(frames=8000, sources=policies, seed=100, episode_steps=500, shards=2)
+
+
+def _v1_frames(domain: str) -> dict:
+    return dict(frames=4000, sources=("random", "pose"), seed=100, episode_steps=250, shards=2)
+
+
+# name -> (task, plan, what it is for)
 STANDARD = {
-    "cheetah-black-10k-v0": "cheetah-joints",
-    "walker-black-10k-v0": "walker-joints",
-    "cheetah-textured-10k-v0": "cheetah-joints-textured",
-    "walker-textured-10k-v0": "walker-joints-textured",
+    "cheetah-black-10k-v0": ("cheetah-joints", V0, "detector training (v0)"),
+    "walker-black-10k-v0": ("walker-joints", V0, "detector training (v0)"),
+    "cheetah-textured-10k-v0": ("cheetah-joints-textured", V0, "detector training (v0)"),
+    "walker-textured-10k-v0": ("walker-joints-textured", V0, "detector training (v0)"),
 }
-PLAN = dict(frames=10000, sources=("random", "pose"), seed=0, episode_steps=250, shards=2)
+for _domain in ("cheetah", "walker"):
+    STANDARD.update(
+        {
+            f"{_domain}-black-30k-v1": (f"{_domain}-joints", _v1_train(_domain), "detector training"),
+            f"{_domain}-textured-30k-v1": (f"{_domain}-joints-textured", _v1_train(_domain), "detector training"),
+            f"{_domain}-black-policy-8k-v1": (f"{_domain}-joints", _v1_policy_split(_domain), "the policy split"),
+            f"{_domain}-textured-policy-8k-v1": (
+                f"{_domain}-joints-textured",
+                _v1_policy_split(_domain),
+                "the policy split, training textures",
+            ),
+            f"{_domain}-textured-heldout-4k-v1": (
+                f"{_domain}-joints-textured-heldout",
+                _v1_frames(_domain),
+                "the 20 held-out textures",
+            ),
+            f"{_domain}-textured-heldout-policy-8k-v1": (
+                f"{_domain}-joints-textured-heldout",
+                _v1_policy_split(_domain),
+                "the policy split on the 20 held-out textures",
+            ),
+            f"{_domain}-default-4k-v1": (
+                f"{_domain}-joints-default",
+                _v1_frames(_domain),
+                "dm_control's default background",
+            ),
+            f"{_domain}-default-policy-8k-v1": (
+                f"{_domain}-joints-default",
+                _v1_policy_split(_domain),
+                "the policy split on dm_control's default background",
+            ),
+        }
+    )
+
+
+def _description(name: str, task: str, plan: dict, purpose: str) -> str:
+    kinds = sorted({s.split(":")[0] for s in plan["sources"]}, key=["random", "pose", "policy"].index)
+    return f"{plan['frames']:,} frames of {task} ({', '.join(kinds)}) for {purpose} (docs/datasets.md)"
 
 
 def main() -> None:
@@ -36,18 +110,14 @@ def main() -> None:
     old = json.loads(catalogue.CATALOGUE.read_text())["datasets"]
     urls = {entry["name"]: entry.get("urls", []) for entry in old}
     entries = {entry["name"]: entry for entry in old}
-    for name, task in STANDARD.items():
+    for name, (task, plan, purpose) in STANDARD.items():
         if args.only and name not in args.only:
             continue
         path = args.out / f"{name}.h5"
         if not path.exists():
-            datasets.collect(datasets.Plan(task, **PLAN), path)
+            datasets.collect(datasets.Plan(task, **plan), path)
         entry = datasets.publish(path, tuple(urls.get(name, [])))
-        background = "a texture per episode from the 100-texture training pool" if "textured" in task else "black"
-        entry["description"] = (
-            f"10k frames of {task}, background {background}: half random-action rollouts, half random "
-            "poses (docs/datasets.md)"
-        )
+        entry["description"] = _description(name, task, plan, purpose)
         entries[name] = entry
         print(f"{name}: {entry['size'] / 1e6:.1f} MB, sha256 {entry['sha256']}")
     ordered = [entries[name] for name in STANDARD if name in entries]

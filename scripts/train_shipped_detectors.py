@@ -3,11 +3,13 @@
     .venv/bin/python scripts/train_shipped_detectors.py --runs runs/shipped [--only NAME ...] [--parallel 2]
     .venv/bin/python scripts/train_shipped_detectors.py --runs runs/shipped --cards-only
 
-Each detector is trained by the ordinary `kpbench detector train` command (recorded in its card),
-on its standard dataset, then copied into kpbench/detector/shipped/NAME/. Its card's quality report
-is then computed afresh (as `kpbench detector eval` does), and for textured detectors also on
-frames of the held-out textures. The script prints the sha256 pins for `registry.VERSIONS`:
-shipping new weights means declaring a new task version.
+Run it from the repository's folder. Each detector is trained by the ordinary `kpbench detector
+train` command (recorded in its card), on its standard dataset, then copied into
+kpbench/detector/shipped/NAME/ (the weights there before are kept as NAME-vN for the task versions
+that pin them). Its card's quality report is then computed afresh (as `kpbench detector eval`
+does) on its dataset's test split and on the frames of SPLITS. The black detectors come first:
+the textured ones are distilled from them. The script prints the sha256 pins for
+`registry.VERSIONS`: shipping new weights means declaring a new task version.
 """
 
 from __future__ import annotations
@@ -21,30 +23,55 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 SHIPPED = Path(__file__).resolve().parents[1] / "kpbench" / "detector" / "shipped"
-# name -> (dataset, extra options). Textured backgrounds need the conditional decoder: keypoints
-# alone cannot redraw a random texture. The walker tumbles through every orientation, so its
-# detectors add the rotation-equivariance loss (see kpbench.detector.train); on black, the
-# separation and concentration priors keep its keypoints from huddling at the hip (v1 of
-# walker-learned-kp). Budgets keep each training within 30 minutes on a 2-core machine.
+# name -> (dataset, extra options). v1 (issue 12): every detector trains on the v1 datasets, which
+# add the reference policies' frames; the black ones fine-tune their earlier weights with the
+# rotation-equivariance loss and the separation and concentration priors (a running cheetah flips,
+# a walker tumbles); the textured ones start from their robot's black detector and are distilled
+# from it: on each textured frame, the black detector's keypoints on the black re-render of the
+# same physics state, with the decoder redrawing that black render (no keypoint labels; the
+# background never needs explaining). Each training takes under 45 minutes alone on 2 cores.
+PRIORS = ["--equivariance", "1", "--separation", "0.01", "--concentration", "0.01"]
 DETECTORS = {
-    "cheetah-black": ("cheetah-black-10k-v0", ["--steps", "12000"]),
+    "cheetah-black": (
+        "cheetah-black-30k-v1",
+        ["--init", "kpbench/detector/shipped/cheetah-black-v0", "--steps", "4000", "--lr", "5e-4", *PRIORS],
+    ),
     "walker-black": (
-        "walker-black-10k-v0",
+        "walker-black-30k-v1",
+        ["--init", "kpbench/detector/shipped/walker-black-v1", "--steps", "4000", "--lr", "5e-4", *PRIORS],
+    ),
+    "cheetah-textured": (
+        "cheetah-textured-30k-v1",
         [
-            "--steps",
-            "2000",
-            "--eval-every",
-            "500",
-            "--equivariance",
-            "1",
-            "--separation",
-            "0.01",
-            "--concentration",
-            "0.01",
+            *(
+                "--init",
+                "kpbench/detector/shipped/cheetah-black",
+                "--teacher",
+                "kpbench/detector/shipped/cheetah-black",
+            ),
+            *("--distill", "1", "--target", "black", "--steps", "3000", "--lr", "5e-4"),
         ],
     ),
-    "cheetah-textured": ("cheetah-textured-10k-v0", ["--steps", "4000", "--conditional"]),
-    "walker-textured": ("walker-textured-10k-v0", ["--steps", "4000", "--conditional", "--equivariance", "1"]),
+    "walker-textured": (
+        "walker-textured-30k-v1",
+        [
+            *("--init", "kpbench/detector/shipped/walker-black", "--teacher", "kpbench/detector/shipped/walker-black"),
+            *("--distill", "1", "--target", "black", "--steps", "3000", "--lr", "5e-4"),
+        ],
+    ),
+}
+# The frames each detector is scored on beside its dataset's test split (kpbench detector eval
+# --split): its background's policy split, and for the textured ones the held-out textures and
+# dm_control's default background, each as random/pose frames and as a policy split.
+SPLITS = {
+    "black": {"policy": "{d}-black-policy-8k-v1"},
+    "textured": {
+        "policy": "{d}-textured-policy-8k-v1",
+        "held-out textures": "{d}-textured-heldout-4k-v1",
+        "held-out textures, policy": "{d}-textured-heldout-policy-8k-v1",
+        "default": "{d}-default-4k-v1",
+        "default, policy": "{d}-default-policy-8k-v1",
+    },
 }
 COMMON = ["--lr", "1e-3", "--lr-schedule", "cosine", "--seed", "0", "--eval-every", "1000"]
 
@@ -54,11 +81,11 @@ def train(name: str, runs: Path, threads: int) -> Path:
     out = runs / name
     command = ["kpbench", "detector", "train", "--dataset", dataset, "--out", str(out), *COMMON, *extra]
     log = runs / f"{name}.log"
+    keep_pinned_weights(name)  # first: a fine-tuning starts from the weights it moves aside
     with open(log, "w") as handle:
         executable = [str(Path(sys.executable).with_name("kpbench")), *command[1:], "--threads", str(threads)]
         subprocess.run(executable, stdout=handle, stderr=subprocess.STDOUT, check=True)
     target = SHIPPED / name
-    keep_pinned_weights(name)
     target.mkdir(parents=True, exist_ok=True)
     for file in ("detector.safetensors", "detector.json"):
         shutil.copyfile(out / file, target / file)
@@ -80,37 +107,27 @@ def keep_pinned_weights(name: str) -> None:
         shutil.move(target, SHIPPED / f"{name}-v{max(pinned)}")
 
 
-def heldout_frames(domain: str, runs: Path) -> Path:
-    """Frames on textures no textured detector saw (collected here: 2,000 frames, about 10 s)."""
-    from kpbench import datasets
-
-    path = runs / f"{domain}-textured-heldout-2k.h5"
-    if not path.exists():
-        plan = datasets.Plan(f"{domain}-joints-textured-heldout", 2000, ("random", "pose"), seed=1, episode_steps=250)
-        datasets.collect(plan, path)
-    return path
-
-
-def write_card(name: str, runs: Path) -> None:
-    """The card's quality report, computed afresh; textured detectors also on held-out textures."""
-    from kpbench import software
-    from kpbench.datasets import resolve, schema
+def write_card(name: str) -> None:
+    """The card's quality report, computed afresh: the dataset's test split and every frames of
+    ``SPLITS`` (each also cross-fitted), as ``kpbench detector eval`` reports them."""
+    from kpbench import datasets, software
     from kpbench.detector import evaluate, weights
     from kpbench.fileio import atomic_path
 
     folder = SHIPPED / name
     detector, card = weights.load(folder)
-    dataset = resolve(DETECTORS[name][0])
-    train_split = evaluate.Split.load(dataset, "train")
-    card["quality"] = evaluate.evaluate(detector, train_split, evaluate.Split.load(dataset, "test"))
-    if name.endswith("textured"):
-        heldout = heldout_frames(name.split("-")[0], runs)
-        report = evaluate.evaluate(detector, train_split, evaluate.Split.load(heldout, "all"))
-        card["quality_on_heldout_textures"] = {"dataset_sha256": schema.file_sha256(heldout), **report}
+    domain, background = name.split("-", 1)
+    splits = {
+        split: datasets.get(dataset.format(d=domain), generate=True) for split, dataset in SPLITS[background].items()
+    }
+    report = evaluate.quality(detector, datasets.get(DETECTORS[name][0], generate=True), splits)
+    card.pop("quality_on_heldout_textures", None)  # v0 cards; now under quality_by_split
+    card["quality"] = report.pop("test")
+    card["quality_by_split"] = report
     card["software"] = software.versions()  # what the quality above was computed with
     with atomic_path(folder / "detector.json") as temporary:
         temporary.write_text(json.dumps(card, indent=2))
-    print(f"{name}: error % of width {card['quality']['error_pct_of_width']}")
+    print(f"{name}:\n{evaluate.table({'test': card['quality'], **report})}")
 
 
 def main() -> None:
@@ -128,7 +145,7 @@ def main() -> None:
             for target in pool.map(lambda name: train(name, args.runs, threads), names):
                 print(f"installed {target}")
     for name in names:
-        write_card(name, args.runs)
+        write_card(name)
     from kpbench.detector.provider import weights_sha256
 
     print("pins for registry.VERSIONS:")

@@ -219,6 +219,8 @@ def collect(
     file appears at ``out`` only once it passed its checks (and matched
     ``expected_state_sha256``, if given)."""
     out = Path(out)
+    for spec in plan.sources:
+        sources.parse(spec, plan.noise).check()
     for stale in remove_stale_temporaries(out):
         print(f"removed {stale}, left by an interrupted collection")
     jobs = plan.shard_jobs()

@@ -33,6 +33,9 @@ class Source:
     def episodes(self, env: KeypointEnv, rng: np.random.Generator, count: int, steps: int) -> Iterator[list[Frame]]:
         raise NotImplementedError
 
+    def check(self) -> None:
+        """Raises ValueError where the source cannot run here (a missing file)."""
+
 
 class RandomActions(Source):
     """Uniform random actions from dm_control's random initial states."""
@@ -80,9 +83,16 @@ class Policy(Source):
         self.path, self.noise = Path(path), noise
         if self.path.suffix != ".onnx":
             raise ValueError(f"policy {path}: only exported .onnx policies can be collected with (not checkpoints)")
-        if not self.path.is_file():
-            raise ValueError(f"policy {path}: no such file")
         self._session = None
+
+    def check(self) -> None:
+        # Checked when a collection starts, not when a plan is read: the catalogue's policy paths
+        # are relative to the repository, and reading the catalogue elsewhere must still work.
+        if not self.path.is_file():
+            raise ValueError(
+                f"policy {self.path}: no such file (the standard datasets' policies are the repository's "
+                "baselines/policies: collect from the repository's folder)"
+            )
 
     def _act(self, observation: np.ndarray) -> np.ndarray:
         if self._session is None:
@@ -117,11 +127,21 @@ def _rollout(env, info, steps, act, observation=None) -> Iterator[Frame]:
 
 
 def parse(spec: str, noise: float = 0.3) -> Source:
-    """``random``, ``pose`` or ``policy:PATH``."""
+    """``random``, ``pose``, ``policy:PATH`` (action noise ``noise``) or ``policy:PATH@NOISE``
+    (its own noise: 0 is the deterministic policy, as evaluated)."""
     if spec == "random":
         return RandomActions()
     if spec == "pose":
         return RandomPoses()
     if spec.startswith("policy:"):
-        return Policy(spec.removeprefix("policy:"), noise)
-    raise ValueError(f"unknown source {spec!r}: use random, pose or policy:PATH.onnx")
+        path, at, own = spec.removeprefix("policy:").rpartition("@")
+        if not at:
+            return Policy(spec.removeprefix("policy:"), noise)
+        try:
+            own_noise = float(own)
+        except ValueError:
+            own_noise = -1.0
+        if not own_noise >= 0:
+            raise ValueError(f"source {spec!r}: the noise after @ must be a number >= 0, e.g. policy:p.onnx@0.3")
+        return Policy(path, own_noise)
+    raise ValueError(f"unknown source {spec!r}: use random, pose, policy:PATH.onnx or policy:PATH.onnx@NOISE")

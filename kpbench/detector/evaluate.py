@@ -7,6 +7,10 @@ train split; the error on the test split is the mean Euclidean pixel distance, a
 width. Controls: (a) the mean pose of the train split, (b) the same architecture with random,
 untrained weights, (c) PCA-20 of the 16x16-downsampled frame: an unstructured linear code of
 the same size. An absolute number says little: a near-still robot makes the mean pose look good.
+
+On frames of other distributions (a policy's rollouts, held-out backgrounds) ``cross_fitted``
+fits and tests within the frames, on disjoint episodes. ``coverage`` says, per true keypoint, how
+far the nearest learned keypoint is: whether feet and head have a keypoint of their own.
 """
 
 from __future__ import annotations
@@ -33,6 +37,9 @@ class Split:
     episode: np.ndarray
     step: np.ndarray
     temporal: np.ndarray  # frames that follow their predecessor in time (not random poses)
+    source: np.ndarray  # index of the frame's source in the dataset's ``sources``
+    qpos: np.ndarray
+    qvel: np.ndarray
 
     @classmethod
     def load(cls, path, split: str) -> Split:
@@ -40,7 +47,24 @@ class Split:
         batch = frames.batch(np.arange(len(frames)))
         sources = frames.info()["sources"]
         temporal = np.array([not sources[s].startswith("pose") for s in batch["source"]])
-        return cls(batch["frame"], batch["keypoints_2d"], batch["episode"], batch["step"], temporal)
+        return cls(
+            batch["frame"],
+            batch["keypoints_2d"],
+            batch["episode"],
+            batch["step"],
+            temporal,
+            batch["source"],
+            batch["qpos"],
+            batch["qvel"],
+        )
+
+    def folds(self) -> np.ndarray:
+        """Two halves of the episodes, balanced within each source: True for the first half."""
+        first = np.zeros(len(self.episode), dtype=bool)
+        for source in np.unique(self.source):
+            episodes = np.unique(self.episode[self.source == source])
+            first |= np.isin(self.episode, episodes[::2]) & (self.source == source)
+        return first
 
 
 def regression_error(train_x: np.ndarray, train_y: np.ndarray, test_x: np.ndarray, test_y: np.ndarray, width: int):
@@ -93,33 +117,94 @@ def jitter(keypoints: np.ndarray, split: Split, width: int) -> dict[str, float]:
     }
 
 
-def evaluate(detector: KeypointDetector, train: Split, test: Split, seed: int = 0) -> dict[str, Any]:
-    """The quality report: error % of width (overall and per true keypoint) of the detector and
-    the three controls, jitter, and held-out reconstruction loss."""
-    width = train.frames.shape[2]
-    learned_train, _ = detect(detector, train.frames)
-    learned_test, confidence = detect(detector, test.frames)
+def coverage(keypoints: np.ndarray, true: np.ndarray, width: int) -> np.ndarray:
+    """Per true keypoint, the median over frames of its distance to the nearest learned keypoint,
+    % of width: whether a learned keypoint sits on the foot, not only whether a linear map can
+    read the foot's position from all of them."""
+    pixels = (keypoints + 1) / 2 * (width - 1)
+    distance = np.linalg.norm(true[:, :, None, :] - pixels[:, None, :, :], axis=-1)  # (N, J, K)
+    return np.median(distance.min(axis=-1), axis=0) / width * 100
+
+
+def _untrained(detector: KeypointDetector, seed: int) -> KeypointDetector:
     torch.manual_seed(seed)
-    untrained = KeypointDetector(DetectorConfig(**{**dataclasses.asdict(detector.config), "conditional": False}))
-    random_train, _ = detect(untrained, train.frames)
-    random_test, _ = detect(untrained, test.frames)
-    pca_train, pca_test = pca_codes(train.frames, test.frames)
-    empty_train, empty_test = np.zeros((len(train.true), 0)), np.zeros((len(test.true), 0))
-    errors = {
-        "detector": regression_error(learned_train, train.true, learned_test, test.true, width),
-        "mean_pose": regression_error(empty_train, train.true, empty_test, test.true, width),
-        "random_init": regression_error(random_train, train.true, random_test, test.true, width),
-        "pca20": regression_error(pca_train, train.true, pca_test, test.true, width),
+    return KeypointDetector(DetectorConfig(**{**dataclasses.asdict(detector.config), "conditional": False}))
+
+
+def _errors(codes: dict[str, tuple[np.ndarray, np.ndarray]], fit: np.ndarray, test: np.ndarray, width: int):
+    return {name: regression_error(a, fit, b, test, width) for name, (a, b) in codes.items()}
+
+
+def _codes(detector, untrained, fit_frames: np.ndarray, test_frames: np.ndarray) -> dict:
+    """Each method's code of the fit and the test frames: the detector and the three controls."""
+    pca_fit, pca_test = pca_codes(fit_frames, test_frames)
+    return {
+        "detector": (detect(detector, fit_frames)[0], detect(detector, test_frames)[0]),
+        "mean_pose": (np.zeros((len(fit_frames), 0)), np.zeros((len(test_frames), 0))),
+        "random_init": (detect(untrained, fit_frames)[0], detect(untrained, test_frames)[0]),
+        "pca20": (pca_fit, pca_test),
     }
+
+
+def _summary(errors: dict[str, np.ndarray]) -> dict[str, Any]:
     return {
         "error_pct_of_width": {name: float(e.mean()) for name, e in errors.items()},
         "per_keypoint_pct": {name: e.round(3).tolist() for name, e in errors.items()},
-        "jitter": jitter(learned_test, test, width),
+    }
+
+
+def evaluate(detector: KeypointDetector, train: Split, test: Split, seed: int = 0) -> dict[str, Any]:
+    """The quality report on ``test``, the linear maps fitted on ``train``: error % of width
+    (overall and per true keypoint) of the detector and the three controls, coverage, jitter, and
+    held-out reconstruction loss."""
+    width = train.frames.shape[2]
+    codes = _codes(detector, _untrained(detector, seed), train.frames, test.frames)
+    keypoints, confidence = detect(detector, test.frames)
+    return {
+        **_summary(_errors(codes, train.true, test.true, width)),
+        "coverage_pct": coverage(keypoints, test.true, width).round(3).tolist(),
+        "jitter": jitter(keypoints, test, width),
         "mean_confidence": float(confidence.mean()),
         "heldout_reconstruction_loss": reconstruction_loss(detector, test),
         "test_frames": len(test.true),
         "train_frames": len(train.true),
     }
+
+
+def cross_fitted(detector: KeypointDetector, split: Split, seed: int = 0) -> dict[str, Any]:
+    """The quality report on frames of another distribution (a policy's, a held-out
+    background's), the linear maps fitted on half of its episodes (of each source) and tested on
+    the other half, both ways round: how well the keypoints carry the pose there, whatever the training data's
+    pose distribution. Errors are the mean of the two folds; coverage and jitter use every frame."""
+    width = split.frames.shape[2]
+    episodes = np.unique(split.episode)
+    fold = split.folds()
+    if fold.all() or not fold.any():
+        raise ValueError("cross-fitting needs frames from at least two episodes")
+    untrained = _untrained(detector, seed)
+    folds = []
+    for fit, test in ((fold, ~fold), (~fold, fold)):
+        codes = _codes(detector, untrained, split.frames[fit], split.frames[test])
+        folds.append(_errors(codes, split.true[fit], split.true[test], width))
+    errors = {name: (folds[0][name] + folds[1][name]) / 2 for name in folds[0]}
+    keypoints, confidence = detect(detector, split.frames)
+    return {
+        **_summary(errors),
+        "coverage_pct": coverage(keypoints, split.true, width).round(3).tolist(),
+        "jitter": jitter(keypoints, split, width),
+        "mean_confidence": float(confidence.mean()),
+        "frames": len(split.true),
+        "episodes": len(episodes),
+    }
+
+
+# The quality bar (issue 4): a detector's error at most these fractions of the controls'.
+BAR = {"pca20": 0.5, "mean_pose": 0.25}
+
+
+def meets_bar(report: dict[str, Any]) -> bool:
+    errors = report["error_pct_of_width"]
+    return all(errors["detector"] <= fraction * errors[control] for control, fraction in BAR.items())
 
 
 @torch.no_grad()
@@ -141,3 +226,48 @@ def reconstruction_loss(detector: KeypointDetector, split: Split, batch: int = 1
         total += float(loss) * len(frames)
         count += len(frames)
     return total / count
+
+
+def quality(detector: KeypointDetector, dataset, splits: dict[str, Any] | None = None, test=None, seed: int = 0):
+    """The full quality report. ``"test"``: ``dataset``'s test split (or all of the file
+    ``test``), the linear maps fitted on ``dataset``'s train split. For each of ``splits`` (name
+    -> dataset file, all of it), two rows: ``name``, with the same maps (does one linear readout
+    serve these frames too?), and ``"name (cross-fitted)"`` (do the keypoints carry the pose
+    there, for a readout fitted there?)."""
+    train = Split.load(dataset, "train")
+    test_split = Split.load(test, "all") if test is not None else Split.load(dataset, "test")
+    report = {"test": evaluate(detector, train, test_split, seed)}
+    for name, path in (splits or {}).items():
+        frames = Split.load(path, "all")
+        report[name] = evaluate(detector, train, frames, seed)
+        report[f"{name} (cross-fitted)"] = cross_fitted(detector, frames, seed)
+    return report
+
+
+def table(report: dict[str, dict[str, Any]], keypoint_names: list[str] | None = None) -> str:
+    """The report as the terminal shows it: a row per split, then coverage per true keypoint."""
+    header = (
+        f"{'split':30} {'detector':>8} {'mean pose':>9} {'random':>7} {'PCA-20':>7} {'÷PCA':>5} {'÷mean':>6} "
+        f"{'bar':>4} {'worst coverage':>15}"
+    )
+    lines = [header, "-" * len(header)]
+    for name, r in report.items():
+        e = r["error_pct_of_width"]
+        worst = int(np.argmax(r["coverage_pct"]))
+        label = keypoint_names[worst] if keypoint_names else f"#{worst}"
+        lines.append(
+            f"{name:30} {e['detector']:8.2f} {e['mean_pose']:9.2f} {e['random_init']:7.2f} {e['pca20']:7.2f} "
+            f"{e['detector'] / e['pca20']:5.2f} {e['detector'] / e['mean_pose']:6.2f} "
+            f"{'yes' if meets_bar(r) else 'no':>4} {r['coverage_pct'][worst]:6.2f} {label:>8}"
+        )
+    lines.append(
+        "error: % of width of the least-squares map to the true keypoints; bar: <= 0.5 x PCA-20 and <= 0.25 x mean "
+        "pose; coverage: median distance of a true keypoint to its nearest learned one, % of width"
+    )
+    names = keypoint_names or [f"#{j}" for j in range(len(next(iter(report.values()))["coverage_pct"]))]
+    lines.append("")
+    lines.append(f"{'coverage %':30} " + " ".join(f"{n[:9]:>9}" for n in names))
+    for name, r in report.items():
+        if not name.endswith("(cross-fitted)"):  # the same frames as the row above
+            lines.append(f"{name:30} " + " ".join(f"{c:9.2f}" for c in r["coverage_pct"]))
+    return "\n".join(lines)

@@ -22,7 +22,7 @@ import torch
 from tqdm import tqdm
 
 from kpbench import software
-from kpbench.datasets import resolve, schema
+from kpbench.datasets import rerender, resolve, schema
 from kpbench.detector import evaluate, weights
 from kpbench.detector.model import DetectorConfig, KeypointDetector
 from kpbench.detector.pictures import overlay_grid, reconstruction_grid
@@ -39,23 +39,12 @@ def _partners(episode: np.ndarray) -> list[np.ndarray]:
     return [groups[int(e)] for e in episode]
 
 
-def train(
-    dataset: str | os.PathLike,
-    out: str | os.PathLike,
-    config: DetectorConfig | None = None,
-    steps: int = 5000,
-    batch_size: int = 32,
-    lr: float = 1e-4,
-    seed: int = 0,
-    lr_schedule: str = "constant",
-    equivariance: float = 0.0,
-    separation: float = 0.0,
-    concentration: float = 0.0,
-    eval_every: int = 1000,
-    progress: bool = True,
-    command: str = "",
-) -> dict[str, Any]:
-    """Trains (or resumes) a detector in ``out``; returns its card.
+TARGETS = ("frame", "black")
+
+
+@dataclasses.dataclass(frozen=True)
+class Recipe:
+    """What the loss is made of, beside reconstructing the target through the keypoints.
 
     ``equivariance`` > 0 adds that weight times the squared distance between the keypoints of each
     frame rotated by a random angle and the rotated keypoints of the frame (Thewlis et al. 2017).
@@ -66,16 +55,83 @@ def train(
     heatmaps may stay diffuse and the keypoints huddle in one place, carrying the pose in small
     joint shifts that only a nonlinear decoder reads: ``concentration`` weighs each heatmap's
     spatial variance, ``separation`` the overlap exp(-d^2 / 2 sigma^2) of each pair of keypoints.
+
+    ``target="black"`` (cross-background reconstruction): the decoder redraws the black render of
+    the frame's physics state instead of the frame, so that keypoints need not explain a textured
+    background. ``teacher`` with ``distill`` > 0: the squared distance to a black-trained
+    detector's keypoints on that black render, so a textured detector's keypoints mean what the
+    black one's do. Both use the re-render (``kpbench.datasets.rerender``), never keypoint labels.
+    ``init``: start from a trained detector's weights (its config).
     """
+
+    equivariance: float = 0.0
+    separation: float = 0.0
+    concentration: float = 0.0
+    target: str = "frame"
+    teacher: str | None = None
+    distill: float = 0.0
+    init: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.target not in TARGETS:
+            raise ValueError(f"target {self.target!r} is not one of {TARGETS}")
+        if (self.teacher is None) != (self.distill == 0):
+            raise ValueError("distillation needs both a teacher and a weight > 0 (--teacher DIR --distill W)")
+
+    @property
+    def uses_black_renders(self) -> bool:
+        return self.target == "black" or self.teacher is not None
+
+    def describe(self) -> dict[str, Any]:
+        """For the card: the recipe, with the teacher and start weights by sha256, and the
+        privileged signal it trained on, if any."""
+        from kpbench.detector.provider import weights_sha256
+
+        described = dataclasses.asdict(self)
+        for name in ("teacher", "init"):
+            if described[name] is not None:
+                described[name] = {"path": portable_path(described[name]), "sha256": weights_sha256(described[name])}
+        described["privileged_signal"] = (
+            "the black re-render of each frame's physics state (kpbench's renderer); no keypoint labels"
+            if self.uses_black_renders
+            else None
+        )
+        return described
+
+
+def train(
+    dataset: str | os.PathLike,
+    out: str | os.PathLike,
+    config: DetectorConfig | None = None,
+    steps: int = 5000,
+    batch_size: int = 32,
+    lr: float = 1e-4,
+    seed: int = 0,
+    lr_schedule: str = "constant",
+    recipe: Recipe | None = None,
+    eval_every: int = 1000,
+    progress: bool = True,
+    command: str = "",
+) -> dict[str, Any]:
+    """Trains (or resumes) a detector in ``out`` with ``recipe`` (see ``Recipe``); returns its card."""
     from torch.utils.tensorboard import SummaryWriter
 
-    config = config or DetectorConfig()
+    recipe = recipe or Recipe()
     learning_rate(lr, lr_schedule, 0, steps)  # an unknown schedule fails before any work
+    start_from = weights.load(recipe.init)[0] if recipe.init else None
+    if start_from is not None:
+        if config is not None and config != start_from.config:
+            raise weights.WeightsError(f"--init {recipe.init}: its config {start_from.config} is not {config}")
+        config = start_from.config
+    config = config or DetectorConfig()
     out, path = Path(out), resolve(dataset)
     out.mkdir(parents=True, exist_ok=True)
     train_split, test_split = evaluate.Split.load(path, "train"), evaluate.Split.load(path, "test")
     torch.manual_seed(seed)
     detector = KeypointDetector(config)
+    if start_from is not None:
+        detector.load_state_dict(start_from.state_dict())
+    black, teacher_keypoints = _black_signals(recipe, path, train_split, progress)
     optimizer = torch.optim.Adam(detector.parameters(), lr=lr)
     rng = np.random.default_rng(seed)
     start = 0
@@ -105,13 +161,16 @@ def train(
         if config.conditional:
             appearance = frames[[int(rng.choice(partners[r])) for r in rows]]
         keypoints, _, probabilities = detector.locate(batch)
-        loss = ((detector.decode(keypoints, appearance) - detector.target(batch)) ** 2).mean()
-        if concentration > 0:
-            loss = loss + concentration * spread(probabilities, keypoints).mean()
-        if separation > 0:
-            loss = loss + separation * overlap(keypoints, config.sigma).mean()
-        if equivariance > 0:
-            loss = loss + equivariance * equivariance_loss(detector, batch, keypoints)
+        target = detector.target(black[rows] if recipe.target == "black" else batch)
+        loss = ((detector.decode(keypoints, appearance) - target) ** 2).mean()
+        if teacher_keypoints is not None:
+            loss = loss + recipe.distill * ((keypoints - teacher_keypoints[rows]) ** 2).sum(dim=-1).mean()
+        if recipe.concentration > 0:
+            loss = loss + recipe.concentration * spread(probabilities, keypoints).mean()
+        if recipe.separation > 0:
+            loss = loss + recipe.separation * overlap(keypoints, config.sigma).mean()
+        if recipe.equivariance > 0:
+            loss = loss + recipe.equivariance * equivariance_loss(detector, batch, keypoints)
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
@@ -132,9 +191,7 @@ def train(
             "batch_size": batch_size,
             "lr": lr,
             "lr_schedule": lr_schedule,
-            "equivariance": equivariance,
-            "separation": separation,
-            "concentration": concentration,
+            **recipe.describe(),
             "seed": seed,
             "seconds": round(time.perf_counter() - began, 1),
             "frames_per_second": round((steps - start) * batch_size / max(time.perf_counter() - began, 1e-9), 1),
@@ -147,6 +204,22 @@ def train(
     save_png(out / "overlays.png", overlay_grid(detector, sample))
     save_png(out / "reconstructions.png", reconstruction_grid(detector, sample))
     return card
+
+
+def _black_signals(recipe: Recipe, path: Path, split: evaluate.Split, progress: bool):
+    """The black re-renders of ``split``'s frames (as a tensor) and the teacher's keypoints on
+    them, where the recipe uses them; else None."""
+    if not recipe.uses_black_renders:
+        return None, None
+    from kpbench.datasets.reader import KeypointFrames
+
+    info = KeypointFrames(path, "train").info()
+    black = rerender.on_background(info, split.qpos, split.qvel, "black", progress=progress)
+    teacher_keypoints = None
+    if recipe.teacher is not None:
+        teacher, _ = weights.load(recipe.teacher)
+        teacher_keypoints = torch.from_numpy(evaluate.detect(teacher, black)[0])
+    return torch.from_numpy(black), teacher_keypoints
 
 
 def rotate(images: torch.Tensor, angles: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

@@ -1,19 +1,38 @@
 import json
+from pathlib import Path
 
 import pytest
 
 from kpbench import datasets
 from kpbench.datasets import DatasetError, catalogue
 
+REPOSITORY = Path(__file__).resolve().parents[2]
+
 
 def test_the_shipped_catalogue_names_the_standard_datasets():
     entries = catalogue.load()
-    assert {"cheetah-black-10k-v0", "walker-black-10k-v0", "cheetah-textured-10k-v0", "walker-textured-10k-v0"} <= set(
-        entries
-    )
-    for entry in entries.values():
-        assert entry.frames == 10000 and entry.collect_command.startswith("kpbench data collect")
-        assert set(entry.plan.sources) == {"random", "pose"}
+    v0 = {f"{d}-{b}-10k-v0" for d in ("cheetah", "walker") for b in ("black", "textured")}
+    assert v0 <= set(entries)
+    for name in v0:
+        assert entries[name].frames == 10000 and entries[name].collect_command.startswith("kpbench data collect")
+        assert set(entries[name].plan.sources) == {"random", "pose"}
+    for domain in ("cheetah", "walker"):
+        for background in ("black", "textured"):
+            assert f"{domain}-{background}-30k-v1" in entries and f"{domain}-{background}-policy-8k-v1" in entries
+        for other in ("textured-heldout", "default"):
+            assert {f"{domain}-{other}-4k-v1", f"{domain}-{other}-policy-8k-v1"} <= set(entries)
+
+
+def _policies(entry) -> set[str]:
+    return {s.removeprefix("policy:").rpartition("@")[0] for s in entry.plan.sources if s.startswith("policy:")}
+
+
+def test_the_policy_splits_use_policies_no_training_set_saw_and_that_ship_with_the_repository():
+    entries = catalogue.load()
+    training = set().union(*(_policies(e) for n, e in entries.items() if "-30k-" in n))
+    held_out = set().union(*(_policies(e) for n, e in entries.items() if "-policy-" in n))
+    assert training and held_out and not training & held_out
+    assert all((REPOSITORY / path).is_file() for path in training | held_out)
 
 
 def test_publish_gives_an_entry_the_catalogue_accepts(small_dataset, tmp_path):

@@ -66,6 +66,8 @@ def test_bad_plans_are_refused_before_any_work():
         datasets.Plan("walker-joints", 10, ("policy:model.pt",), seed=0)
     with pytest.raises(kpbench.errors.UnknownTaskError):
         datasets.Plan("walker-jump", 10, ("random",), seed=0)
+    with pytest.raises(ValueError, match="the noise after @ must be a number >= 0"):
+        datasets.Plan("walker-joints", 10, ("policy:model.onnx@loud",), seed=0)
 
 
 def test_sigkill_leaves_no_file_and_the_next_run_cleans_up(tmp_path):
@@ -142,3 +144,24 @@ def test_policy_source_drives_the_robot_with_noise(tmp_path):
     expected = session.run(None, {"obs": observation[None]})[0][0]
     np.testing.assert_allclose(batch["actions"][0], expected, atol=1e-5)
     assert frames.info()["sources"] == [f"policy:{policy}"]
+
+
+def test_a_policy_source_may_carry_its_own_noise(tmp_path):
+    policy = tmp_path / "policy.onnx"
+    _linear_onnx_policy(policy)
+    sources = (f"policy:{policy}@0", f"policy:{policy}@0.5")
+    plan = datasets.Plan("walker-joints", 40, sources, seed=0, episode_steps=20, shards=1, noise=0.3)
+    batch = (frames := datasets.load(datasets.collect(plan, tmp_path / "p.h5", progress=False), "all", "numpy")).batch(
+        np.arange(40)
+    )
+    env = kpbench.make("walker-joints")
+    import onnxruntime
+
+    session = onnxruntime.InferenceSession(str(policy), providers=["CPUExecutionProvider"])
+    gaps = []
+    for source in (0, 1):  # the first frame of each source's episode: the policy's action plus its noise
+        row = int(np.flatnonzero(batch["source"] == source)[0])
+        env.restore(np.concatenate([batch["qpos"][row], batch["qvel"][row]]))
+        observation = np.concatenate([env.robot.joint_positions(), env.robot.qvel]).astype(np.float32)
+        gaps.append(np.abs(batch["actions"][row] - session.run(None, {"obs": observation[None]})[0][0]).max())
+    assert gaps[0] < 1e-5 < 0.05 < gaps[1] and frames.info()["sources"] == list(sources)

@@ -32,3 +32,61 @@ def test_a_constant_detector_scores_as_the_mean_pose(small_dataset):
     assert jitter["pairs"] > 0 and jitter["moving_px"] == 0 < jitter["moving_true_px"]  # constant: never moves
     assert jitter["still_true_px"] <= jitter["moving_true_px"]
     assert report["heldout_reconstruction_loss"] > 0
+
+
+def test_coverage_is_the_median_distance_to_the_nearest_learned_keypoint():
+    true = np.array([[[10.0, 10.0], [100.0, 50.0]]] * 3)  # (N=3, J=2, 2) pixels
+    on_the_first = np.array([[[10.0, 10.0], [10.0, 10.0]]] * 3)
+    learned = on_the_first / 127 * 2 - 1  # [-1, 1] keypoints exactly on true keypoint 0
+    coverage = evaluate.coverage(learned, true, 128)
+    assert coverage[0] < 1e-9 and abs(coverage[1] - np.hypot(90, 40) / 128 * 100) < 1e-9
+    learned[1, 1] = np.array([100.0, 50.0]) / 127 * 2 - 1  # one frame of three covers keypoint 1: not the median
+    assert abs(evaluate.coverage(learned, true, 128)[1] - coverage[1]) < 1e-9
+
+
+def test_cross_fitting_splits_each_source_s_episodes_in_halves(small_dataset):
+    split = evaluate.Split.load(small_dataset, "all")
+    fold = split.folds()
+    for source in np.unique(split.source):
+        episodes = np.unique(split.episode[split.source == source])
+        first = np.unique(split.episode[fold & (split.source == source)])
+        assert 0 < len(first) < len(episodes) or len(episodes) == 1
+    assert not set(split.episode[fold]) & set(split.episode[~fold])  # no episode on both sides
+    report = evaluate.cross_fitted(_Constant(DetectorConfig()), split)
+    errors = report["error_pct_of_width"]
+    assert abs(errors["detector"] - errors["mean_pose"]) < 1e-6 and report["episodes"] == len(np.unique(split.episode))
+    assert len(report["coverage_pct"]) == 8 and not evaluate.meets_bar(report)
+
+
+def test_the_bar_is_half_of_pca_and_a_quarter_of_the_mean_pose():
+    def report(detector, pca, mean):
+        return {"error_pct_of_width": {"detector": detector, "pca20": pca, "mean_pose": mean}}
+
+    assert evaluate.meets_bar(report(2.0, 4.0, 8.0)) and not evaluate.meets_bar(report(2.1, 4.0, 20.0))
+    assert not evaluate.meets_bar(report(2.0, 10.0, 7.9))
+
+
+def test_the_eval_command_prints_every_split_and_writes_json(small_dataset, tmp_path, capsys):
+    import json
+
+    from kpbench.cli import main
+    from kpbench.detector import weights
+
+    torch.manual_seed(0)
+    weights.save(KeypointDetector(DetectorConfig(keypoints=4)), tmp_path / "d")
+    out = tmp_path / "report.json"
+    args = [
+        "detector",
+        "eval",
+        str(tmp_path / "d"),
+        "--dataset",
+        str(small_dataset),
+        "--split",
+        f"again={small_dataset}",
+    ]
+    assert main([*args, "--json", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "again (cross-fitted)" in printed and "right_toe" in printed
+    assert set(json.loads(out.read_text())) == {"test", "again", "again (cross-fitted)"}
+    assert main(["detector", "eval", str(tmp_path / "d"), "--dataset", str(small_dataset), "--split", "nameless"]) == 2
+    assert "expected NAME=DATASET" in capsys.readouterr().err

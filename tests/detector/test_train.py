@@ -1,12 +1,13 @@
 import json
 import math
 
+import numpy as np
 import pytest
 
 from kpbench import software
 from kpbench.detector import weights
 from kpbench.detector.model import DetectorConfig
-from kpbench.detector.train import learning_rate, train
+from kpbench.detector.train import Recipe, learning_rate, train
 
 
 def test_learning_rate_schedules():
@@ -31,8 +32,7 @@ def test_a_short_run_lowers_the_loss_resumes_and_writes_a_card(small_dataset, tm
         steps=60,
         batch_size=8,
         lr=1e-3,
-        separation=0.01,
-        concentration=0.01,
+        recipe=Recipe(separation=0.01, concentration=0.01),
         eval_every=60,
         progress=False,
     )
@@ -104,3 +104,34 @@ def test_overlap_is_one_for_coincident_keypoints_and_vanishes_when_apart():
     assert float(overlap(apart, 0.12)[0]) < 1e-10
     two = torch.tensor([[[0.0, 0.0], [0.12, 0.0]]])  # one sigma apart: exp(-1/2)
     assert math.isclose(float(overlap(two, 0.12)[0]), math.exp(-0.5), rel_tol=1e-5)
+
+
+def test_cross_background_distillation_moves_textured_keypoints_to_the_black_teacher_s(small_dataset, tmp_path):
+    from kpbench.datasets import rerender
+    from kpbench.datasets.reader import KeypointFrames
+    from kpbench.detector import evaluate, provider
+
+    teacher_folder = provider.SHIPPED / "walker-black"
+    teacher, _ = weights.load(teacher_folder)
+    test = evaluate.Split.load(small_dataset, "test")
+    black = rerender.on_background(KeypointFrames(small_dataset, "test").info(), test.qpos, test.qvel, progress=False)
+    wanted = evaluate.detect(teacher, black)[0]
+
+    def gap(detector) -> float:  # on held-out textured frames, against the teacher on their black renders
+        return float(np.linalg.norm(evaluate.detect(detector, test.frames)[0] - wanted, axis=-1).mean())
+
+    recipe = Recipe(target="black", teacher=str(teacher_folder), distill=1.0, init=str(teacher_folder))
+    card = train(small_dataset, tmp_path / "student", steps=40, batch_size=8, lr=1e-3, recipe=recipe, progress=False)
+    student, _ = weights.load(tmp_path / "student")
+    assert gap(student) < 0.7 * gap(teacher), (gap(student), gap(teacher))
+    assert student.config == teacher.config  # a fine-tuning keeps its start's config
+    training = card["training"]
+    assert training["privileged_signal"].startswith("the black re-render") and training["target"] == "black"
+    assert training["teacher"]["sha256"] == training["init"]["sha256"] == provider.weights_sha256(teacher_folder)
+
+
+def test_a_recipe_refuses_half_a_distillation():
+    with pytest.raises(ValueError, match="needs both a teacher and a weight"):
+        Recipe(distill=1.0)
+    with pytest.raises(ValueError, match="target 'sky'"):
+        Recipe(target="sky")
