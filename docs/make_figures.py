@@ -1,13 +1,13 @@
-"""Regenerates the README's figures: docs/overview.png (tasks and backgrounds) and
-docs/detectors.png (the shipped detectors' keypoints on test frames and on held-out textures).
+"""Regenerates the README's figures: docs/overview.png (tasks and backgrounds),
+docs/detectors.png (the shipped detectors' keypoints on frames they never trained on) and
+docs/{cheetah,walker}-heldout-keypoints.mp4 (a policy's episode on a held-out texture).
 
-.venv/bin/python docs/make_figures.py [--only overview|detectors]
+.venv/bin/python docs/make_figures.py [--only overview|detectors|videos]   (from the repository's folder)
 """
 
 from __future__ import annotations
 
 import argparse
-import tempfile
 from pathlib import Path
 
 import cv2
@@ -55,42 +55,65 @@ def overview() -> None:
     print(f"wrote {out}")
 
 
-DETECTOR_FRAMES = 6
+DETECTOR_FRAMES = 8
+# (row label, detector background, dataset): every row on frames the detector never trained on.
+DETECTOR_ROWS = [
+    ("black, test split", "black", "{d}-black-30k-v1", "test"),
+    ("black, policy split", "black", "{d}-black-policy-8k-v1", "all"),
+    ("textured, policy split", "textured", "{d}-textured-policy-8k-v1", "all"),
+    ("held-out textures, policy split", "textured-heldout", "{d}-textured-heldout-policy-8k-v1", "all"),
+    ("default, policy split", "default", "{d}-default-policy-8k-v1", "all"),
+]
 
 
 def detectors() -> None:
-    """One row per shipped detector on its standard dataset's test frames (colour = keypoint,
-    size = confidence), and the textured ones again on textures they never saw."""
+    """Per robot, the shipped detectors' keypoints (colour = keypoint, size = confidence) on
+    frames they never trained on: black test frames, and the policy split on every background."""
     from kpbench.detector import evaluate, pictures, provider, weights
 
     rows = []
-    with tempfile.TemporaryDirectory() as scratch:
-        for domain in ("cheetah", "walker"):
-            for background in ("black", "textured", "textured-heldout"):
-                detector, _ = weights.load(provider.shipped_detector(domain, background))
-                if background == "textured-heldout":
-                    plan = datasets.Plan(f"{domain}-joints-{background}", 500, ("random", "pose"), seed=1)
-                    path = datasets.collect(plan, Path(scratch) / f"{domain}.h5", progress=False)
-                    split = evaluate.Split.load(path, "all")
-                else:
-                    split = evaluate.Split.load(datasets.get(f"{domain}-{background}-10k-v0", generate=True), "test")
-                chosen = split.frames[np.linspace(0, len(split.frames) - 1, DETECTOR_FRAMES).astype(int)]
-                row = pictures.overlay_grid(detector, chosen, columns=DETECTOR_FRAMES)
-                name = "textured detector on held-out textures" if background == "textured-heldout" else background
-                rows.append(label(row, f"{domain}: {name}"))
+    for domain in ("cheetah", "walker"):
+        for name, background, dataset, split in DETECTOR_ROWS:
+            detector, _ = weights.load(provider.shipped_detector(domain, background))
+            frames = evaluate.Split.load(datasets.get(dataset.format(d=domain), generate=True), split).frames
+            chosen = frames[np.linspace(0, len(frames) - 1, DETECTOR_FRAMES).astype(int)]
+            rows.append(label(pictures.overlay_grid(detector, chosen, columns=DETECTOR_FRAMES), f"{domain}: {name}"))
     out = Path(__file__).with_name("detectors.png")
     media.save_png(out, np.concatenate(rows))
     print(f"wrote {out}")
 
 
+VIDEO_FRAMES = 300
+
+
+def videos() -> None:
+    """Per robot, docs/{domain}-heldout-keypoints.mp4: one episode of the held-out-texture policy
+    split (a reference policy not trained on, acting deterministically) with the textured
+    detector's keypoints drawn on it."""
+    from kpbench.detector import evaluate, pictures, provider, weights
+
+    for domain in ("cheetah", "walker"):
+        detector, _ = weights.load(provider.shipped_detector(domain, "textured-heldout"))
+        split = evaluate.Split.load(datasets.get(f"{domain}-textured-heldout-policy-8k-v1", generate=True), "all")
+        frames = split.frames[split.episode == split.episode[0]][:VIDEO_FRAMES]
+        keypoints, confidence = evaluate.detect(detector, frames)
+        pixels = pictures.to_pixels(keypoints)
+        tiles = [media.overlay_keypoints(f, k, SCALE, c) for f, k, c in zip(frames, pixels, confidence)]
+        out = Path(__file__).with_name(f"{domain}-heldout-keypoints.mp4")
+        media.save_mp4(out, tiles, fps=30)
+        print(f"wrote {out}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--only", choices=["overview", "detectors"])
+    parser.add_argument("--only", choices=["overview", "detectors", "videos"])
     args = parser.parse_args()
-    if args.only != "detectors":
+    if args.only in (None, "overview"):
         overview()
-    if args.only != "overview":
+    if args.only in (None, "detectors"):
         detectors()
+    if args.only in (None, "videos"):
+        videos()
 
 
 if __name__ == "__main__":

@@ -322,7 +322,8 @@ def _add_detector_commands(commands) -> None:
         "--equivariance",
         type=float,
         default=0.0,
-        help="weight of the rotation-equivariance loss (default 0: reconstruction alone)",
+        help="weight of the rotation-equivariance loss (default 0: reconstruction alone; with --teacher, "
+        "rotated frames must give the teacher's keypoints rotated)",
     )
     p.add_argument("--separation", type=float, default=0.0, help="weight of the keypoint-overlap prior (default 0)")
     p.add_argument("--concentration", type=float, default=0.0, help="weight of the heatmap-variance prior (default 0)")
@@ -358,8 +359,9 @@ def _add_detector_commands(commands) -> None:
         action="append",
         default=[],
         metavar="NAME=DATASET",
-        help="also score on all of DATASET (e.g. policy rollouts, held-out textures), the linear map fitted and "
-        "tested on disjoint halves of its episodes (repeatable)",
+        help="also score on all of DATASET (e.g. policy rollouts, held-out textures): with the train split's "
+        "linear map (row NAME), and cross-fitted, the map fitted and tested on disjoint halves of its "
+        "episodes (row 'NAME (cross-fitted)'); repeatable",
     )
     p.add_argument("--json", metavar="FILE", help="also write the report as JSON")
     p.set_defaults(run=_detector_eval)

@@ -77,6 +77,23 @@ VERSIONS = {
             "walker-black": "ea6b1788917e64c7b7b68535d533679978e620a3448065beecaa373553a1f852",
         },
     ),
+    # Every detector retrained on the v1 datasets, which add the reference policies' frames
+    # (issue 12): the black ones fine-tuned with equivariance and both priors, the textured ones
+    # distilled from them. Scores on the policy split, held-out textures and default in the cards.
+    2: dict(
+        _V0,
+        tasks=tuple(
+            f"{domain}-learned-kp-{background}"
+            for domain in ("cheetah", "walker")
+            for background in ("black", "textured", "textured-heldout", "default")
+        ),
+        detectors={
+            "cheetah-black": "fcf6bcdddfff6c6cd875585e3ac96661b8ae5f713892ab5651fe2e7b49935291",
+            "walker-black": "ba023855a1aa1f3e47ce7119647a707671f243068cd1b97022bd266ee4e6e955",
+            "cheetah-textured": "d295a0eb6c39faf758eb425dade421100bf26a1dda6c8057dd02ae58f8132c37",
+            "walker-textured": "d381a9cbe19179bbf388d80c0bf75a1edf744787bafad77ead3b14650115846c",
+        },
+    ),
 }
 
 _ID = re.compile(r"^(?P<base>.+?)(?:-v(?P<version>\d+))?$")

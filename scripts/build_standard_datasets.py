@@ -27,16 +27,20 @@ def _policy(domain: str, seed: int, noise: float, at: str = "") -> str:
     return f"policy:baselines/policies/{domain}-joints-v0-seed{seed}{at}.onnx@{noise:g}"
 
 
-def _v1_train(domain: str) -> dict:
+def _v1_train(domain: str, flips: bool = False) -> dict:
     """v1 adds the frames policies see: the reference joints policies of seeds 0-2 (final, one
-    acting deterministically as it is evaluated) and of seed 0 at 300k steps, with action noise."""
+    acting deterministically as it is evaluated) and of seed 0 at 300k steps, with action noise.
+    ``flips``: poses at any pitch too. Running cheetahs flip over; on black, the equivariance loss
+    taught the detector every orientation, but a textured one distilled from it did not learn
+    upside-down cheetahs from upright frames (see the README's detector section)."""
     policies = (
         _policy(domain, 0, 0.3),
         _policy(domain, 1, 0),
         _policy(domain, 2, 0.3),
         _policy(domain, 0, 0.3, "-300k"),
     )
-    return dict(frames=30000, sources=("random", "pose", *policies), seed=0, episode_steps=250, shards=2)
+    poses = ("pose", "pose:full-pitch") if flips else ("pose",)
+    return dict(frames=30000, sources=("random", *poses, *policies), seed=0, episode_steps=250, shards=2)
 
 
 def _v1_policy_split(domain: str) -> dict:
@@ -95,6 +99,8 @@ for _domain in ("cheetah", "walker"):
             ),
         }
     )
+# v2: v1 and poses at any pitch (see _v1_train), for the textured cheetah detector.
+STANDARD["cheetah-textured-30k-v2"] = ("cheetah-joints-textured", _v1_train("cheetah", flips=True), "detector training")
 
 
 def _description(name: str, task: str, plan: dict, purpose: str) -> str:

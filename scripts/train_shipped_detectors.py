@@ -31,6 +31,16 @@ SHIPPED = Path(__file__).resolve().parents[1] / "kpbench" / "detector" / "shippe
 # same physics state, with the decoder redrawing that black render (no keypoint labels; the
 # background never needs explaining). Each training takes under 45 minutes alone on 2 cores.
 PRIORS = ["--equivariance", "1", "--separation", "0.01", "--concentration", "0.01"]
+
+
+def _distilled(black: str, steps: int) -> list[str]:
+    """A textured detector's options: it starts from its robot's black detector and learns that
+    detector's keypoints (also rotated: equivariance anchored on the teacher) on textured frames."""
+    teacher = f"kpbench/detector/shipped/{black}"
+    recipe = ["--distill", "1", "--target", "black", "--equivariance", "1"]
+    return ["--init", teacher, "--teacher", teacher, *recipe, "--steps", str(steps), "--lr", "5e-4"]
+
+
 DETECTORS = {
     "cheetah-black": (
         "cheetah-black-30k-v1",
@@ -40,25 +50,8 @@ DETECTORS = {
         "walker-black-30k-v1",
         ["--init", "kpbench/detector/shipped/walker-black-v1", "--steps", "4000", "--lr", "5e-4", *PRIORS],
     ),
-    "cheetah-textured": (
-        "cheetah-textured-30k-v1",
-        [
-            *(
-                "--init",
-                "kpbench/detector/shipped/cheetah-black",
-                "--teacher",
-                "kpbench/detector/shipped/cheetah-black",
-            ),
-            *("--distill", "1", "--target", "black", "--steps", "3000", "--lr", "5e-4"),
-        ],
-    ),
-    "walker-textured": (
-        "walker-textured-30k-v1",
-        [
-            *("--init", "kpbench/detector/shipped/walker-black", "--teacher", "kpbench/detector/shipped/walker-black"),
-            *("--distill", "1", "--target", "black", "--steps", "3000", "--lr", "5e-4"),
-        ],
-    ),
+    "cheetah-textured": ("cheetah-textured-30k-v2", _distilled("cheetah-black", 8000)),
+    "walker-textured": ("walker-textured-30k-v1", _distilled("walker-black", 9000)),
 }
 # The frames each detector is scored on beside its dataset's test split (kpbench detector eval
 # --split): its background's policy split, and for the textured ones the held-out textures and
@@ -73,7 +66,7 @@ SPLITS = {
         "default, policy": "{d}-default-policy-8k-v1",
     },
 }
-COMMON = ["--lr", "1e-3", "--lr-schedule", "cosine", "--seed", "0", "--eval-every", "1000"]
+COMMON = ["--lr-schedule", "cosine", "--seed", "0", "--eval-every", "1000"]
 
 
 def train(name: str, runs: Path, threads: int) -> Path:
@@ -111,6 +104,7 @@ def write_card(name: str) -> None:
     """The card's quality report, computed afresh: the dataset's test split and every frames of
     ``SPLITS`` (each also cross-fitted), as ``kpbench detector eval`` reports them."""
     from kpbench import datasets, software
+    from kpbench.datasets.reader import KeypointFrames
     from kpbench.detector import evaluate, weights
     from kpbench.fileio import atomic_path
 
@@ -120,14 +114,17 @@ def write_card(name: str) -> None:
     splits = {
         split: datasets.get(dataset.format(d=domain), generate=True) for split, dataset in SPLITS[background].items()
     }
-    report = evaluate.quality(detector, datasets.get(DETECTORS[name][0], generate=True), splits)
+    dataset = datasets.get(DETECTORS[name][0], generate=True)
+    report = evaluate.quality(detector, dataset, splits)
     card.pop("quality_on_heldout_textures", None)  # v0 cards; now under quality_by_split
+    names = KeypointFrames(dataset, "train").info()["keypoint_names"]
+    card["keypoint_names"] = names  # the order of every per-keypoint list in the reports
     card["quality"] = report.pop("test")
     card["quality_by_split"] = report
     card["software"] = software.versions()  # what the quality above was computed with
     with atomic_path(folder / "detector.json") as temporary:
         temporary.write_text(json.dumps(card, indent=2))
-    print(f"{name}:\n{evaluate.table({'test': card['quality'], **report})}")
+    print(f"{name}:\n{evaluate.table({'test': card['quality'], **report}, names)}")
 
 
 def main() -> None:

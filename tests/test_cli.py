@@ -41,7 +41,7 @@ def test_list_shows_every_task(capsys):
     assert len(rows) == 32
     shapes = {row["id"]: tuple(row["shape"]) for row in rows}
     assert shapes["walker-true-kp-v0"] == (33,) and shapes["cheetah-pixels-textured-v0"] == (128, 128, 3)
-    assert shapes["walker-learned-kp-textured-heldout-v0"] == (29,)
+    assert shapes["walker-learned-kp-textured-heldout-v2"] == (29,)
 
 
 def test_info_prints_the_versioned_spec(capsys):

@@ -11,7 +11,7 @@ def test_matrix_is_generated_from_declarations():
     ids = kpbench.list_tasks()
     assert len(ids) == len(set(ids)) == 2 * 4 * 4
     assert "walker-true-kp-v0" in ids and "cheetah-pixels-textured-heldout-v0" in ids
-    assert "walker-learned-kp-textured-heldout-v0" in ids
+    assert "walker-learned-kp-textured-heldout-v2" in ids
 
 
 @pytest.mark.parametrize(
@@ -63,11 +63,17 @@ def test_a_version_that_names_its_tasks_bumps_only_those(monkeypatch):
         registry.rebuild()
 
 
-def test_walker_learned_kp_v1_is_the_only_task_at_v1():
-    assert [t for t in kpbench.list_tasks() if t.endswith("-v1")] == ["walker-learned-kp-v1"]
-    old, new = kpbench.spec("walker-learned-kp-v0"), kpbench.spec("walker-learned-kp")
-    assert new.version == 1 and old.detector != new.detector
-    assert old.render == new.render and old.episode_steps == new.episode_steps
+def test_learned_kp_tasks_are_at_v2_and_their_old_versions_stay():
+    newest = {t.rsplit("-v", 1)[0]: int(t.rsplit("-v", 1)[1]) for t in kpbench.list_tasks()}
+    assert {t for t, v in newest.items() if v} == {t for t in newest if "-learned-kp" in t}
+    assert set(newest.values()) == {0, 2} and len(newest) == 32
+    for old_id in ("walker-learned-kp-v0", "walker-learned-kp-v1", "cheetah-learned-kp-textured-v0"):
+        old = kpbench.spec(old_id)
+        new = registry.newest(old)
+        assert new.version == 2 and old.detector != new.detector
+        assert old.render == new.render and old.episode_steps == new.episode_steps
+    with pytest.raises(UnknownTaskError):
+        kpbench.spec("cheetah-learned-kp-v1")  # versions are per task: cheetah went from v0 to v2
 
 
 @pytest.mark.parametrize(

@@ -1,5 +1,6 @@
-"""Where the frames of a dataset come from: ``random`` actions, random ``pose``s, or a
-``policy:PATH`` (an ONNX policy, with action noise). Each source yields episodes of frames."""
+"""Where the frames of a dataset come from: ``random`` actions, random ``pose``s (``pose:full-pitch``:
+upside down too), or a ``policy:PATH`` (an ONNX policy, with action noise). Each source yields
+episodes of frames."""
 
 from __future__ import annotations
 
@@ -51,15 +52,21 @@ class RandomActions(Source):
 class RandomPoses(Source):
     """Independent random joint configurations within the joint limits, with random root pitch,
     height and position (ranges in the domain's ``POSE_ROOT_RANGES``), at rest. Each "episode"
-    shares one background texture."""
+    shares one background texture. ``pose:full-pitch``: any pitch, upside down included (a
+    running cheetah flips over)."""
 
-    name = "pose"
+    def __init__(self, full_pitch: bool = False) -> None:
+        self.name = "pose:full-pitch" if full_pitch else "pose"
+        self.full_pitch = full_pitch
 
     def episodes(self, env, rng, count, steps):
         model = env.physics.model
         limited = np.flatnonzero(model.jnt_limited == 1)
         low, high = model.jnt_range[limited].T
-        roots = {model.jnt_qposadr[model.name2id(j, "joint")]: r for j, r in env.robot.domain.POSE_ROOT_RANGES.items()}
+        ranges = dict(env.robot.domain.POSE_ROOT_RANGES)
+        if self.full_pitch:
+            ranges["rooty"] = (-np.pi, np.pi)
+        roots = {model.jnt_qposadr[model.name2id(j, "joint")]: r for j, r in ranges.items()}
         zero = np.zeros(6, np.float32)
         for _ in range(count):
             _, info = env.reset(seed=int(rng.integers(2**31)))
@@ -127,12 +134,12 @@ def _rollout(env, info, steps, act, observation=None) -> Iterator[Frame]:
 
 
 def parse(spec: str, noise: float = 0.3) -> Source:
-    """``random``, ``pose``, ``policy:PATH`` (action noise ``noise``) or ``policy:PATH@NOISE``
-    (its own noise: 0 is the deterministic policy, as evaluated)."""
+    """``random``, ``pose``, ``pose:full-pitch``, ``policy:PATH`` (action noise ``noise``) or
+    ``policy:PATH@NOISE`` (its own noise: 0 is the deterministic policy, as evaluated)."""
     if spec == "random":
         return RandomActions()
-    if spec == "pose":
-        return RandomPoses()
+    if spec in ("pose", "pose:full-pitch"):
+        return RandomPoses(full_pitch=spec == "pose:full-pitch")
     if spec.startswith("policy:"):
         path, at, own = spec.removeprefix("policy:").rpartition("@")
         if not at:
@@ -144,4 +151,6 @@ def parse(spec: str, noise: float = 0.3) -> Source:
         if not own_noise >= 0:
             raise ValueError(f"source {spec!r}: the noise after @ must be a number >= 0, e.g. policy:p.onnx@0.3")
         return Policy(path, own_noise)
-    raise ValueError(f"unknown source {spec!r}: use random, pose, policy:PATH.onnx or policy:PATH.onnx@NOISE")
+    raise ValueError(
+        f"unknown source {spec!r}: use random, pose, pose:full-pitch, policy:PATH.onnx or policy:PATH.onnx@NOISE"
+    )

@@ -84,17 +84,6 @@ def detect(detector: KeypointDetector, frames: np.ndarray, batch: int = 256) -> 
     return torch.cat([k for k, _ in out]).numpy(), torch.cat([c for _, c in out]).numpy()
 
 
-def pca_codes(train: np.ndarray, test: np.ndarray, components: int = PCA_COMPONENTS) -> tuple[np.ndarray, np.ndarray]:
-    def small(frames):
-        return frames.reshape(len(frames), 16, 8, 16, 8, 3).mean(axis=(2, 4)).reshape(len(frames), -1) / 255
-
-    a, b = small(train), small(test)
-    mean = a.mean(axis=0)
-    _, _, vt = np.linalg.svd(a - mean, full_matrices=False)
-    basis = vt[:components].T
-    return (a - mean) @ basis, (b - mean) @ basis
-
-
 def jitter(keypoints: np.ndarray, split: Split, width: int) -> dict[str, float]:
     """Mean frame-to-frame motion of the learned keypoints (pixels) over consecutive frames of the
     same rollout, when the robot is still (lowest quarter of true motion) and when it moves (top
@@ -131,19 +120,43 @@ def _untrained(detector: KeypointDetector, seed: int) -> KeypointDetector:
     return KeypointDetector(DetectorConfig(**{**dataclasses.asdict(detector.config), "conditional": False}))
 
 
-def _errors(codes: dict[str, tuple[np.ndarray, np.ndarray]], fit: np.ndarray, test: np.ndarray, width: int):
-    return {name: regression_error(a, fit, b, test, width) for name, (a, b) in codes.items()}
+def _small(frames: np.ndarray) -> np.ndarray:
+    return frames.reshape(len(frames), 16, 8, 16, 8, 3).mean(axis=(2, 4)).reshape(len(frames), -1) / 255
 
 
-def _codes(detector, untrained, fit_frames: np.ndarray, test_frames: np.ndarray) -> dict:
-    """Each method's code of the fit and the test frames: the detector and the three controls."""
-    pca_fit, pca_test = pca_codes(fit_frames, test_frames)
-    return {
-        "detector": (detect(detector, fit_frames)[0], detect(detector, test_frames)[0]),
-        "mean_pose": (np.zeros((len(fit_frames), 0)), np.zeros((len(test_frames), 0))),
-        "random_init": (detect(untrained, fit_frames)[0], detect(untrained, test_frames)[0]),
-        "pca20": (pca_fit, pca_test),
+class _Coder:
+    """Each method's code of a split's frames, computed once per split: the detector's keypoints
+    and confidences, the untrained detector's keypoints, and the 16x16 frames PCA works on."""
+
+    def __init__(self, detector: KeypointDetector, seed: int) -> None:
+        self.detector, self.untrained = detector, _untrained(detector, seed)
+        self._codes: dict[int, dict[str, np.ndarray]] = {}
+
+    def __call__(self, split: Split) -> dict[str, np.ndarray]:
+        if id(split) not in self._codes:
+            keypoints, confidence = detect(self.detector, split.frames)
+            self._codes[id(split)] = {
+                "detector": keypoints,
+                "confidence": confidence,
+                "random_init": detect(self.untrained, split.frames)[0],
+                "small": _small(split.frames),
+            }
+        return self._codes[id(split)]
+
+
+def _errors(fit: dict, fit_true: np.ndarray, test: dict, test_true: np.ndarray, width: int) -> dict[str, np.ndarray]:
+    """Per-keypoint error of each method, its linear map fitted on ``fit`` (codes from a
+    ``_Coder``, or rows of them) and tested on ``test``."""
+    mean = fit["small"].mean(axis=0)
+    _, _, vt = np.linalg.svd(fit["small"] - mean, full_matrices=False)
+    basis = vt[:PCA_COMPONENTS].T
+    codes = {
+        "detector": (fit["detector"], test["detector"]),
+        "mean_pose": (np.zeros((len(fit_true), 0)), np.zeros((len(test_true), 0))),
+        "random_init": (fit["random_init"], test["random_init"]),
+        "pca20": ((fit["small"] - mean) @ basis, (test["small"] - mean) @ basis),
     }
+    return {name: regression_error(a, fit_true, b, test_true, width) for name, (a, b) in codes.items()}
 
 
 def _summary(errors: dict[str, np.ndarray]) -> dict[str, Any]:
@@ -153,48 +166,51 @@ def _summary(errors: dict[str, np.ndarray]) -> dict[str, Any]:
     }
 
 
-def evaluate(detector: KeypointDetector, train: Split, test: Split, seed: int = 0) -> dict[str, Any]:
+def evaluate(
+    detector: KeypointDetector, train: Split, test: Split, seed: int = 0, coder: _Coder | None = None
+) -> dict[str, Any]:
     """The quality report on ``test``, the linear maps fitted on ``train``: error % of width
     (overall and per true keypoint) of the detector and the three controls, coverage, jitter, and
     held-out reconstruction loss."""
     width = train.frames.shape[2]
-    codes = _codes(detector, _untrained(detector, seed), train.frames, test.frames)
-    keypoints, confidence = detect(detector, test.frames)
+    coder = coder or _Coder(detector, seed)
+    fit, tested = coder(train), coder(test)
     return {
-        **_summary(_errors(codes, train.true, test.true, width)),
-        "coverage_pct": coverage(keypoints, test.true, width).round(3).tolist(),
-        "jitter": jitter(keypoints, test, width),
-        "mean_confidence": float(confidence.mean()),
+        **_summary(_errors(fit, train.true, tested, test.true, width)),
+        "coverage_pct": coverage(tested["detector"], test.true, width).round(3).tolist(),
+        "jitter": jitter(tested["detector"], test, width),
+        "mean_confidence": float(tested["confidence"].mean()),
         "heldout_reconstruction_loss": reconstruction_loss(detector, test),
         "test_frames": len(test.true),
         "train_frames": len(train.true),
     }
 
 
-def cross_fitted(detector: KeypointDetector, split: Split, seed: int = 0) -> dict[str, Any]:
+def cross_fitted(
+    detector: KeypointDetector, split: Split, seed: int = 0, coder: _Coder | None = None
+) -> dict[str, Any]:
     """The quality report on frames of another distribution (a policy's, a held-out
     background's), the linear maps fitted on half of its episodes (of each source) and tested on
-    the other half, both ways round: how well the keypoints carry the pose there, whatever the training data's
-    pose distribution. Errors are the mean of the two folds; coverage and jitter use every frame."""
+    the other half, both ways round: how well the keypoints carry the pose there, whatever the
+    training data's pose distribution. Errors are the mean of the two folds; coverage and jitter
+    use every frame."""
     width = split.frames.shape[2]
-    episodes = np.unique(split.episode)
     fold = split.folds()
     if fold.all() or not fold.any():
         raise ValueError("cross-fitting needs frames from at least two episodes")
-    untrained = _untrained(detector, seed)
+    codes = (coder or _Coder(detector, seed))(split)
     folds = []
     for fit, test in ((fold, ~fold), (~fold, fold)):
-        codes = _codes(detector, untrained, split.frames[fit], split.frames[test])
-        folds.append(_errors(codes, split.true[fit], split.true[test], width))
+        rows = ({name: c[fit] for name, c in codes.items()}, {name: c[test] for name, c in codes.items()})
+        folds.append(_errors(rows[0], split.true[fit], rows[1], split.true[test], width))
     errors = {name: (folds[0][name] + folds[1][name]) / 2 for name in folds[0]}
-    keypoints, confidence = detect(detector, split.frames)
     return {
         **_summary(errors),
-        "coverage_pct": coverage(keypoints, split.true, width).round(3).tolist(),
-        "jitter": jitter(keypoints, split, width),
-        "mean_confidence": float(confidence.mean()),
+        "coverage_pct": coverage(codes["detector"], split.true, width).round(3).tolist(),
+        "jitter": jitter(codes["detector"], split, width),
+        "mean_confidence": float(codes["confidence"].mean()),
         "frames": len(split.true),
-        "episodes": len(episodes),
+        "episodes": len(np.unique(split.episode)),
     }
 
 
@@ -234,13 +250,13 @@ def quality(detector: KeypointDetector, dataset, splits: dict[str, Any] | None =
     -> dataset file, all of it), two rows: ``name``, with the same maps (does one linear readout
     serve these frames too?), and ``"name (cross-fitted)"`` (do the keypoints carry the pose
     there, for a readout fitted there?)."""
-    train = Split.load(dataset, "train")
+    train, coder = Split.load(dataset, "train"), _Coder(detector, seed)
     test_split = Split.load(test, "all") if test is not None else Split.load(dataset, "test")
-    report = {"test": evaluate(detector, train, test_split, seed)}
+    report = {"test": evaluate(detector, train, test_split, coder=coder)}
     for name, path in (splits or {}).items():
         frames = Split.load(path, "all")
-        report[name] = evaluate(detector, train, frames, seed)
-        report[f"{name} (cross-fitted)"] = cross_fitted(detector, frames, seed)
+        report[name] = evaluate(detector, train, frames, coder=coder)
+        report[f"{name} (cross-fitted)"] = cross_fitted(detector, frames, coder=coder)
     return report
 
 

@@ -61,7 +61,8 @@ class Recipe:
     background. ``teacher`` with ``distill`` > 0: the squared distance to a black-trained
     detector's keypoints on that black render, so a textured detector's keypoints mean what the
     black one's do. Both use the re-render (``kpbench.datasets.rerender``), never keypoint labels.
-    ``init``: start from a trained detector's weights (its config).
+    With a teacher, the equivariance term rotates the teacher's keypoints rather than the
+    detector's own. ``init``: start from a trained detector's weights (its config).
     """
 
     equivariance: float = 0.0
@@ -169,8 +170,9 @@ def train(
             loss = loss + recipe.concentration * spread(probabilities, keypoints).mean()
         if recipe.separation > 0:
             loss = loss + recipe.separation * overlap(keypoints, config.sigma).mean()
-        if recipe.equivariance > 0:
-            loss = loss + recipe.equivariance * equivariance_loss(detector, batch, keypoints)
+        if recipe.equivariance > 0:  # rotated, a frame's keypoints are the teacher's (or its own) rotated
+            anchor = keypoints if teacher_keypoints is None else teacher_keypoints[rows]
+            loss = loss + recipe.equivariance * equivariance_loss(detector, batch, anchor)
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
@@ -235,7 +237,9 @@ def rotate(images: torch.Tensor, angles: torch.Tensor) -> tuple[torch.Tensor, to
 
 def equivariance_loss(detector: KeypointDetector, frames: torch.Tensor, keypoints: torch.Tensor) -> torch.Tensor:
     """Mean squared distance between the keypoints of randomly rotated frames and the rotated
-    keypoints of the frames (``keypoints``, already detected on ``frames``)."""
+    ``keypoints`` of the frames: the detector's own (already detected on ``frames``), or a
+    teacher's, so that a distilled detector learns the teacher's keypoints in every orientation
+    (a cheetah flips, a walker tumbles) from frames mostly upright."""
     angles = (torch.rand(len(frames)) * 2 - 1) * math.pi
     rotated, moves = rotate(detector.prepare(frames), angles)
     found, _ = detector(rotated)

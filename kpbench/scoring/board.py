@@ -77,7 +77,7 @@ def load(paths: list[Path]) -> tuple[list[Submission], list[Rejected]]:
 
 def _joints_twin(task_id: str) -> str:
     """The current joints task of the same robot and background (tasks are versioned one by one,
-    so walker-learned-kp-v1's twin is walker-joints-v0)."""
+    so walker-learned-kp-v2's twin is walker-joints-v0)."""
     task = registry.spec(task_id)
     return registry.spec(f"{task.domain}-joints-{task.background}").id
 

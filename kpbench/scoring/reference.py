@@ -13,7 +13,7 @@ import os
 from collections import defaultdict
 from pathlib import Path
 
-from kpbench import software
+from kpbench import registry, software
 from kpbench.errors import KpbenchError
 from kpbench.fileio import atomic_path
 from kpbench.scoring.schema import MIN_SEEDS, SCHEMA_VERSION
@@ -36,14 +36,19 @@ def common_software(results: list[dict]) -> dict[str, str | None]:
 
 def submission(results: str | os.PathLike, out: str | os.PathLike, budget: int | None = None) -> dict:
     """Writes the reference submission for ``budget`` env steps (default: each task's final
-    budget, with policies) to ``out``; policy paths are relative to ``out``'s folder."""
+    budget, with policies) to ``out``; policy paths are relative to ``out``'s folder. Tasks at an
+    older version than the newest are left out, as the leaderboard would reject them."""
     out = Path(out)
     runs: dict[str, list[dict]] = defaultdict(list)
     for path in sorted(Path(results).glob("*.json")):
         result = json.loads(path.read_text())
         runs[result["task"]["id"]].append({**result, "_path": path})
     entries = {}
-    for task_id, task_runs in sorted(runs.items()):
+    for task_id, task_runs in sorted(list(runs.items())):
+        task = registry.spec(task_id)
+        if task.version != registry.newest(task).version:
+            runs.pop(task_id)  # the leaderboard takes current versions only; the results stay for comparison
+            continue
         final = min(r["env_steps"] for r in task_runs)
         if budget is not None and final <= budget:
             continue  # the default submission has it at its own budget

@@ -7,13 +7,13 @@ A submission is one JSON file (``leaderboard/submissions/*.json``; a full exampl
      "description": "...",
      "software": {"mujoco": "4.0.1", "dm_control": "1.0.52", ...},  (optional)
      "results": {
-        "walker-learned-kp-v1": {
+        "walker-learned-kp-v2": {
            "env_steps": 1000000,
            "seeds": [{"seed": 0, "return": 702.4,
                       "policy": "policies/walker-0.onnx",           (optional, relative to the file)
                       "curve": [[100000, 210.0], [200000, 350.2]]}, (optional)
                      ...]},
-        "walker-learned-kp-textured-heldout-v0": {"trained_on": "walker-learned-kp-textured-v0", ...}}}
+        "walker-learned-kp-textured-heldout-v2": {"trained_on": "walker-learned-kp-textured-v2", ...}}}
 
 ``software`` (optional, recommended): the versions the results were made with, as
 ``kpbench.software.versions()`` gives them; the board shows each entry's MuJoCo and dm_control and

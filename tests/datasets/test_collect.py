@@ -165,3 +165,12 @@ def test_a_policy_source_may_carry_its_own_noise(tmp_path):
         observation = np.concatenate([env.robot.joint_positions(), env.robot.qvel]).astype(np.float32)
         gaps.append(np.abs(batch["actions"][row] - session.run(None, {"obs": observation[None]})[0][0]).max())
     assert gaps[0] < 1e-5 < 0.05 < gaps[1] and frames.info()["sources"] == list(sources)
+
+
+def test_full_pitch_poses_turn_the_robot_upside_down_too(tmp_path):
+    plan = datasets.Plan("cheetah-joints", 60, ("pose:full-pitch",), seed=0, episode_steps=20, shards=1)
+    batch = datasets.load(datasets.collect(plan, tmp_path / "p.h5", progress=False), "all", "numpy").batch(
+        np.arange(60)
+    )
+    pitch = batch["qpos"][:, 2]  # cheetah's rooty; plain "pose" keeps it within +-0.5 rad
+    assert pitch.min() < -2.5 and pitch.max() > 2.5 and (np.abs(pitch) <= np.pi + 1e-9).all()

@@ -84,7 +84,7 @@ def test_own_detector_changes_the_spec_and_the_observation(make_env, own_detecto
     env = make_env("cheetah-learned-kp", detector=str(own_detector))
     shipped_sha = kpbench.spec("cheetah-learned-kp").detector
     assert env.task_spec.detector == provider.weights_sha256(own_detector) != shipped_sha
-    assert env.task_spec.id == "cheetah-learned-kp-v0"
+    assert env.task_spec.id == "cheetah-learned-kp-v2"
     shipped = make_env("cheetah-learned-kp")
     a, _ = env.reset(seed=0)
     b, _ = shipped.reset(seed=0)
@@ -103,7 +103,7 @@ def test_weights_that_differ_from_the_pin_are_refused(monkeypatch, tmp_path):
     data[-1] ^= 1  # one flipped bit in the last weight
     path.write_bytes(bytes(data))
     monkeypatch.setattr(provider, "SHIPPED", tmp_path)
-    with pytest.raises(weights.WeightsError, match=r"are not the .* that walker-learned-kp-v1 pins"):
+    with pytest.raises(weights.WeightsError, match=r"are not the .* that walker-learned-kp-v2 pins"):
         kpbench.make("walker-learned-kp")
     with pytest.raises(kpbench.errors.KpbenchError, match="no detector weights"):
         kpbench.make("walker-learned-kp", detector=str(tmp_path / "nowhere"))
@@ -154,3 +154,37 @@ def test_onnx_inference_equals_the_torch_detector_on_batches():
     np.testing.assert_allclose(confidence, expected[1].numpy(), atol=1e-5)
     with pytest.raises(ValueError, match="expected uint8 frames"):
         OnnxDetector(detector)(frames.astype(np.float32))
+
+
+# Measured on the shipped textured detectors (v2), mean keypoint displacement: the same pose drawn
+# on three training textures, cheetah 0.34 px and walker 2.58 px; three different poses on one
+# texture, 3.77 and 15.24 px. The placeholder v0 weights: 31.4 and 9.8 px for the same pose, more
+# than for another pose (16.0, 4.9): they followed the background.
+SAME_STATE_TOLERANCE_PX = {"cheetah": 1.0, "walker": 4.0}
+SAME_OVER_OTHER = 1 / 3
+
+
+@pytest.mark.parametrize("domain", ["cheetah", "walker"])
+def test_textured_keypoints_follow_the_robot_not_the_background(domain, make_env, tmp_path):
+    from kpbench import datasets
+    from kpbench.detector import evaluate
+    from kpbench.detector.pictures import to_pixels
+
+    detector, _ = weights.load(provider.shipped_detector(domain, "textured"))
+    plan = datasets.Plan(f"{domain}-joints", 3, ("pose",), seed=11, episode_steps=2, shards=1)
+    poses = datasets.load(datasets.collect(plan, tmp_path / "poses.h5", progress=False), "all", "numpy").batch(
+        np.arange(3)
+    )
+    states = np.concatenate([poses["qpos"], poses["qvel"]], axis=1)
+    env = make_env(f"{domain}-pixels-textured")
+    env.reset(seed=0)
+    textures = (0, 57, 99)
+    frames = [env.restore(state, f"train-{t:03d}").copy() for state in states for t in textures]
+    keypoints = to_pixels(evaluate.detect(detector, np.stack(frames))[0]).reshape(len(states), len(textures), -1, 2)
+
+    def distance(a, b):
+        return np.linalg.norm(a - b, axis=-1).mean()
+
+    same = np.mean([distance(k[0], k[i]) for k in keypoints for i in range(1, len(textures))])
+    other = np.mean([distance(keypoints[i, 0], keypoints[j, 0]) for i in range(3) for j in range(i + 1, 3)])
+    assert same < SAME_STATE_TOLERANCE_PX[domain] and same < SAME_OVER_OTHER * other, (same, other)

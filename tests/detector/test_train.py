@@ -3,6 +3,7 @@ import math
 
 import numpy as np
 import pytest
+import torch
 
 from kpbench import software
 from kpbench.detector import weights
@@ -111,7 +112,7 @@ def test_cross_background_distillation_moves_textured_keypoints_to_the_black_tea
     from kpbench.datasets.reader import KeypointFrames
     from kpbench.detector import evaluate, provider
 
-    teacher_folder = provider.SHIPPED / "walker-black"
+    teacher_folder = provider.SHIPPED / "walker-black-v1"  # a fixed teacher: the weights walker-learned-kp-v1 pins
     teacher, _ = weights.load(teacher_folder)
     test = evaluate.Split.load(small_dataset, "test")
     black = rerender.on_background(KeypointFrames(small_dataset, "test").info(), test.qpos, test.qvel, progress=False)
@@ -135,3 +136,37 @@ def test_a_recipe_refuses_half_a_distillation():
         Recipe(distill=1.0)
     with pytest.raises(ValueError, match="target 'sky'"):
         Recipe(target="sky")
+
+
+def test_equivariance_with_a_teacher_teaches_the_teacher_s_keypoints_in_any_orientation(small_dataset, tmp_path):
+    from kpbench.datasets import rerender
+    from kpbench.datasets.reader import KeypointFrames
+    from kpbench.detector import evaluate, provider
+    from kpbench.detector.train import rotate
+
+    teacher_folder = str(provider.SHIPPED / "walker-black-v1")
+    teacher, _ = weights.load(teacher_folder)
+    test = evaluate.Split.load(small_dataset, "test")
+    black = rerender.on_background(KeypointFrames(small_dataset, "test").info(), test.qpos, test.qvel, progress=False)
+    wanted = torch.from_numpy(evaluate.detect(teacher, black)[0])
+
+    def turned_gap(detector) -> float:  # textured frames turned a quarter, a half, three quarters round
+        gaps = []
+        for angle in (math.pi / 2, math.pi, -math.pi / 2):
+            with torch.no_grad():
+                turned, moves = rotate(
+                    detector.prepare(torch.from_numpy(test.frames)), torch.full((len(wanted),), angle)
+                )
+                found, _ = detector(turned)
+            gaps.append(float(torch.linalg.norm(found - torch.einsum("bij,bkj->bki", moves, wanted), dim=-1).mean()))
+        return sum(gaps) / len(gaps)
+
+    def student(name: str, equivariance: float):
+        recipe = Recipe(
+            target="black", teacher=teacher_folder, distill=1.0, init=teacher_folder, equivariance=equivariance
+        )
+        train(small_dataset, tmp_path / name, steps=100, batch_size=8, lr=1e-3, recipe=recipe, seed=0, progress=False)
+        return weights.load(tmp_path / name)[0]
+
+    upright, turned = student("upright", 0.0), student("turned", 1.0)
+    assert turned_gap(turned) < 0.8 * turned_gap(upright), (turned_gap(turned), turned_gap(upright))

@@ -26,7 +26,7 @@ def test_scores_tracks_sorted_by_iqm_with_the_probability_of_improvement(write):
         "better.json",
         submission("Better", {"cheetah-joints-v0": [800.0, 850, 900], "walker-joints-v0": [900.0, 950, 920]}),
     )
-    learned = write("kp.json", submission("KP", {"cheetah-learned-kp-v0": [300.0, 400, 500]}))
+    learned = write("kp.json", submission("KP", {"cheetah-learned-kp-v2": [300.0, 400, 500]}))
     accepted, rejected = board.load([reference, better, learned])
     assert not rejected
     scored = board.score(accepted, {}, reps=200)
@@ -39,7 +39,7 @@ def test_scores_tracks_sorted_by_iqm_with_the_probability_of_improvement(write):
     assert joints[0].improvement[0] == 1.0 and joints[1].improvement[0] == 0.5  # vs itself: a coin flip
     kp = tracks["learned-kp · black · 1M"][0]
     # against the reference's cheetah-joints runs (50, 52, 48): of 9 pairs, 50 > 48 wins, 50 = 50 ties
-    assert kp.improvement[0] == pytest.approx(1.5 / 9) and np.allclose(kp.scores["cheetah-learned-kp-v0"], [30, 40, 50])
+    assert kp.improvement[0] == pytest.approx(1.5 / 9) and np.allclose(kp.scores["cheetah-learned-kp-v2"], [30, 40, 50])
 
 
 def test_a_broken_submission_is_listed_and_never_stops_the_others(write, tmp_path, capsys):
@@ -73,10 +73,10 @@ def test_the_same_submissions_give_byte_identical_outputs(write, tmp_path):
 
 
 def test_the_joints_twin_is_the_current_joints_task_whatever_the_version(write):
-    assert board._joints_twin("walker-learned-kp-v1") == "walker-joints-v0"
+    assert board._joints_twin("walker-learned-kp-v2") == "walker-joints-v0"
     assert board._joints_twin("cheetah-true-kp-textured-v0") == "cheetah-joints-textured-v0"
     reference = write("ppo.json", submission("PPO", reference=True))
-    walker = write("kpw.json", submission("KPW", {"walker-learned-kp-v1": [700.0, 800, 900]}))
+    walker = write("kpw.json", submission("KPW", {"walker-learned-kp-v2": [700.0, 800, 900]}))
     accepted, _ = board.load([reference, walker])
     (kp,) = {t.name: e for t, e in board.score(accepted, {}, reps=50).items()}["learned-kp · black · 1M"]
     # against the reference's walker-joints runs (70, 65, 80): 70 ties 70, beats 65; 80 ties 80, ...

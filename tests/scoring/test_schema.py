@@ -71,8 +71,8 @@ CASES = {
         "bad.json: software.mujoco: must be a version string of at most 64 characters",
     ),
     "generalization without trained_on": (
-        lambda d: d["results"].update({"walker-learned-kp-textured-heldout-v0": d["results"]["walker-joints-v0"]}),
-        "trained_on: generalization results must be trained on walker-learned-kp-textured-v0, got None",
+        lambda d: d["results"].update({"walker-learned-kp-textured-heldout-v2": d["results"]["walker-joints-v0"]}),
+        "trained_on: generalization results must be trained on walker-learned-kp-textured-v2, got None",
     ),
 }
 
