@@ -44,11 +44,10 @@ def submission(results: str | os.PathLike, out: str | os.PathLike, budget: int |
         result = json.loads(path.read_text())
         runs[result["task"]["id"]].append({**result, "_path": path})
     entries = {}
-    for task_id, task_runs in sorted(list(runs.items())):
+    for task_id, task_runs in sorted(runs.items()):
         task = registry.spec(task_id)
         if task.version != registry.newest(task).version:
-            runs.pop(task_id)  # the leaderboard takes current versions only; the results stay for comparison
-            continue
+            continue  # the leaderboard takes current versions only; the results stay for comparison
         final = min(r["env_steps"] for r in task_runs)
         if budget is not None and final <= budget:
             continue  # the default submission has it at its own budget
@@ -77,7 +76,7 @@ def submission(results: str | os.PathLike, out: str | os.PathLike, budget: int |
         "(lr 3e-4, gamma 0.99, 2x256 ReLU, 4,000 steps per update, clip 0.2, entropy 1e-4, observation "
         "normalization); evaluation return = mean of 10 deterministic episodes per training seed.",
         "reference": True,
-        "software": common_software([r for task_runs in runs.values() for r in task_runs]),
+        "software": common_software([r for task_id in entries for r in runs[task_id]]),
         "results": entries,
     }
     with atomic_path(out) as temporary:
