@@ -1,3 +1,4 @@
+import time
 from pathlib import Path
 
 import pytest
@@ -16,11 +17,20 @@ def _spinners() -> int:
     return count
 
 
+def _spinners_soon(expected: int, seconds: float = 5.0) -> int:
+    """The count once it reaches ``expected`` or ``seconds`` pass: a new process shows its own
+    command line only after its exec, moments after Popen returns."""
+    deadline = time.monotonic() + seconds
+    while (count := _spinners()) != expected and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return count
+
+
 @pytest.mark.skipif(not Path("/proc/self/cmdline").exists(), reason="reads processes from /proc")
 def test_the_busy_load_holds_a_core_while_it_lasts_and_not_after():
     before = _spinners()
     with bench.load("busy"):
-        assert _spinners() == before + 1
+        assert _spinners_soon(before + 1) == before + 1
     assert _spinners() == before
     with bench.load("idle"):
         assert _spinners() == before
