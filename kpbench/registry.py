@@ -82,11 +82,7 @@ VERSIONS = {
     # distilled from them. Scores on the policy split, held-out textures and default in the cards.
     2: dict(
         _V0,
-        tasks=tuple(
-            f"{domain}-learned-kp-{background}"
-            for domain in ("cheetah", "walker")
-            for background in ("black", "textured", "textured-heldout", "default")
-        ),
+        tasks=tuple(f"{domain}-learned-kp-{background}" for domain in DOMAINS for background in BACKGROUNDS),
         detectors={
             "cheetah-black": "fcf6bcdddfff6c6cd875585e3ac96661b8ae5f713892ab5651fe2e7b49935291",
             "walker-black": "ba023855a1aa1f3e47ce7119647a707671f243068cd1b97022bd266ee4e6e955",
