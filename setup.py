@@ -22,6 +22,7 @@ setup(
         "kpbench",
         "kpbench.datasets",
         "kpbench.detector",
+        "kpbench.observations",
         "kpbench.rl",
         "kpbench.scoring",
         "kpbench.tasks",
@@ -32,7 +33,7 @@ setup(
     # The reference PPO configs (baselines/*.toml) travel with the package; results and policies do not.
     package_data={
         "kpbench.datasets": ["catalogue.json"],
-        "kpbench.detector": ["shipped/*/detector.*"],
+        "kpbench.observations": ["shipped/manifest.json", "shipped/*/detector.*"],
         "kpbench.baselines": ["*.toml"],
     },
     # Every range stops at the next release that may break kpbench: the next major, or the next

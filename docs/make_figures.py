@@ -66,15 +66,23 @@ DETECTOR_ROWS = [
 ]
 
 
+def shipped_weights(domain: str, background: str) -> Path:
+    """The folder of the weights that the newest learned-kp task of ``domain`` on ``background`` pins."""
+    from kpbench.observations import weights
+
+    return weights.shipped(kpbench.spec(f"{domain}-learned-kp-{background}").weights_sha256)
+
+
 def detectors() -> None:
     """Per robot, the shipped detectors' keypoints (colour = keypoint, size = confidence) on
     frames they never trained on: black test frames, and the policy split on every background."""
-    from kpbench.detector import evaluate, pictures, provider, weights
+    from kpbench.detector import evaluate, pictures
+    from kpbench.observations import weights
 
     rows = []
     for domain in ("cheetah", "walker"):
         for name, background, dataset, split in DETECTOR_ROWS:
-            detector, _ = weights.load(provider.shipped_detector(domain, background))
+            detector, _ = weights.load(shipped_weights(domain, background))
             frames = evaluate.Split.load(datasets.get(dataset.format(d=domain), generate=True), split).frames
             chosen = frames[np.linspace(0, len(frames) - 1, DETECTOR_FRAMES).astype(int)]
             rows.append(label(pictures.overlay_grid(detector, chosen, columns=DETECTOR_FRAMES), f"{domain}: {name}"))
@@ -90,10 +98,11 @@ def videos() -> None:
     """Per robot, docs/{domain}-heldout-keypoints.mp4: one episode of the held-out-texture policy
     split (a reference policy not trained on, acting deterministically) with the textured
     detector's keypoints drawn on it."""
-    from kpbench.detector import evaluate, pictures, provider, weights
+    from kpbench.detector import evaluate, pictures
+    from kpbench.observations import weights
 
     for domain in ("cheetah", "walker"):
-        detector, _ = weights.load(provider.shipped_detector(domain, "textured-heldout"))
+        detector, _ = weights.load(shipped_weights(domain, "textured-heldout"))
         split = evaluate.Split.load(datasets.get(f"{domain}-textured-heldout-policy-8k-v1", generate=True), "all")
         frames = split.frames[split.episode == split.episode[0]][:VIDEO_FRAMES]
         keypoints, confidence = evaluate.detect(detector, frames)

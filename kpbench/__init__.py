@@ -10,12 +10,22 @@ learned from pixels? Tasks on dm_control's cheetah and walker, as Gymnasium envs
 from kpbench import glbackend  # noqa: F401  isort: skip
 
 from kpbench import errors
-from kpbench.detector import provider as _learned_keypoints  # noqa: F401  registers learned-kp
 from kpbench.env import KeypointEnv, make
-from kpbench.registry import TaskSpec, list_tasks, register_with_gymnasium, spec
+from kpbench.registry import list_tasks, observation_shape, register_with_gymnasium, spec
+from kpbench.spec import TaskSpec
 from kpbench.vector import make_vec
 from kpbench.version import __version__
 
 register_with_gymnasium()
 
-__all__ = ["KeypointEnv", "TaskSpec", "__version__", "errors", "list_tasks", "make", "make_vec", "spec"]
+__all__ = [
+    "KeypointEnv",
+    "TaskSpec",
+    "__version__",
+    "errors",
+    "list_tasks",
+    "make",
+    "make_vec",
+    "observation_shape",
+    "spec",
+]

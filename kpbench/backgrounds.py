@@ -37,21 +37,23 @@ class TexturePool:
 
 @dataclasses.dataclass(frozen=True)
 class Background:
+    """What is drawn behind the robot; physics is never touched."""
+
     name: str
     skybox: bool  # draw the skybox
     floor: bool  # draw the floor geom
-    detector: str  # which shipped learned-kp detector sees this background: black or textured
+    detector_family: str  # whose frames the learned-kp weights of this background were trained on: black or textured
     pool: TexturePool | None = None  # textures drawn per episode, if any
 
 
 BACKGROUNDS = {
     b.name: b
     for b in (
-        Background("black", skybox=False, floor=False, detector="black"),
+        Background("black", skybox=False, floor=False, detector_family="black"),
         Background("textured", True, True, "textured", TexturePool("train", seed=20261213, size=100)),
         # the generalization test: the textured detector on textures it never saw
         Background("textured-heldout", True, True, "textured", TexturePool("heldout", seed=7110, size=20)),
-        Background("default", skybox=True, floor=True, detector="textured"),
+        Background("default", skybox=True, floor=True, detector_family="textured"),
     )
 }
 
@@ -110,7 +112,6 @@ class TexturePainter:
     def __init__(self, model: mujoco.MjModel, pool: TexturePool) -> None:
         self._model = model
         self.pool = pool
-        self.pool_size = pool.size
         self.texture_ids = tuple(model.texture(name).id for name in (SKYBOX_TEXTURE, FLOOR_TEXTURE))
         sky, floor = self.texture_ids
         self._skybox_face = int(model.tex_width[sky])

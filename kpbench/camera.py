@@ -39,3 +39,9 @@ def matrix(cam_pos: np.ndarray, cam_xmat: np.ndarray, fovy_degrees: float, width
     rotation = cam_xmat.reshape(3, 3).T
     extrinsic = np.concatenate([rotation, (-rotation @ cam_pos)[:, None]], axis=1)
     return intrinsic(fovy_degrees, width, height) @ extrinsic
+
+
+def normalized_to_pixels(points: np.ndarray, width: int) -> np.ndarray:
+    """Points in [-1, 1] image units -> pixel coordinates of a ``width``-pixel frame (-1 is the
+    centre of the first pixel, 1 of the last)."""
+    return (points + 1) / 2 * (width - 1)

@@ -222,8 +222,8 @@ def _add_data_commands(commands) -> None:
 def _detector_train(args: argparse.Namespace) -> None:
     import torch
 
-    from kpbench.detector.model import DetectorConfig
     from kpbench.detector.train import Recipe, train
+    from kpbench.observations.network import DetectorConfig
 
     torch.set_num_threads(args.threads)
     sigma = {} if args.sigma is None else {"sigma": args.sigma}
@@ -259,7 +259,8 @@ def _detector_train(args: argparse.Namespace) -> None:
 def _detector_eval(args: argparse.Namespace) -> None:
     from kpbench.datasets import resolve
     from kpbench.datasets.reader import KeypointFrames
-    from kpbench.detector import evaluate, weights
+    from kpbench.detector import evaluate
+    from kpbench.observations import weights
 
     detector, _ = weights.load(args.checkpoint)
     path = resolve(args.dataset)
@@ -291,7 +292,8 @@ def _detector_bench(args: argparse.Namespace) -> None:
 
 
 def _detector_video(args: argparse.Namespace) -> None:
-    from kpbench.detector import pictures, weights
+    from kpbench.detector import pictures
+    from kpbench.observations import weights
 
     detector, _ = weights.load(args.checkpoint)
     pictures.episode_video(detector, args.task, args.out, steps=args.steps, seed=args.seed)

@@ -3,9 +3,8 @@
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
-import logging
+import warnings
 from typing import Any
 
 import gymnasium as gym
@@ -16,24 +15,12 @@ from kpbench import backgrounds, registry
 from kpbench.errors import InvalidActionError, UnknownArgumentError
 from kpbench.observations import PROVIDERS, StepView
 from kpbench.rendering import Renderer
-from kpbench.robot import Robot, add_keypoint_sites
+from kpbench.robot import Robot, model_xml, quiet_model_warnings
+from kpbench.spec import TaskSpec
 from kpbench.tasks import DOMAINS
 
-ENV_KWARGS = ("render_mode", "detector", "include_confidence")
+ENV_KWARGS = ("render_mode", "weights", "include_confidence", "detector")  # detector: weights' old name
 RESET_OPTIONS = ("texture",)
-
-
-@contextlib.contextmanager
-def _quiet_model_warnings():
-    # dm_control's cheetah.xml uses a compiler attribute that MuJoCo now calls deprecated; the
-    # warning is about dm_control's file, not something a kpbench user can act on.
-    logger = logging.getLogger("absl")
-    level = logger.level
-    logger.setLevel(logging.ERROR)
-    try:
-        yield
-    finally:
-        logger.setLevel(level)
 
 
 class KeypointEnv(gym.Env):
@@ -44,8 +31,9 @@ class KeypointEnv(gym.Env):
     ``state`` (dm_control's physics state) and ``texture`` (the background texture id), which
     together restore the frame with ``restore``.
 
-    ``detector``: for learned-kp tasks, a trained detector's folder to use instead of the shipped
-    one; ``task_spec.detector`` then holds its weights' sha256, so results name what they used.
+    ``weights``: for learned-kp tasks, a trained detector's folder to use instead of the shipped
+    weights; ``task_spec.weights_sha256`` then holds its sha256, so results name what they used
+    (``detector=`` is its deprecated name).
     ``include_confidence``: for learned-kp tasks, append the K keypoint confidences in [0, 1].
     """
 
@@ -53,17 +41,19 @@ class KeypointEnv(gym.Env):
 
     def __init__(
         self,
-        task_id: str | registry.TaskSpec,
+        task_id: str | TaskSpec,
         render_mode: str | None = "rgb_array",
-        detector: str | None = None,
+        weights: str | None = None,
         include_confidence: bool = False,
+        detector: str | None = None,
         **unknown: Any,
     ) -> None:
-        _refuse_unknown(task_id.id if isinstance(task_id, registry.TaskSpec) else task_id, unknown)  # gymnasium.make
-        self.task_spec = task_id if isinstance(task_id, registry.TaskSpec) else registry.spec(task_id)
+        _refuse_unknown(task_id.id if isinstance(task_id, TaskSpec) else task_id, unknown)  # gymnasium.make
+        self.task_spec = task_id if isinstance(task_id, TaskSpec) else registry.spec(task_id)
+        weights = _weights_argument(weights, detector)
         provider = PROVIDERS[self.task_spec.observation]
-        if detector is not None:
-            self.task_spec = provider.with_detector(self.task_spec, str(detector))
+        if weights is not None:
+            self.task_spec = provider.with_weights(self.task_spec, str(weights))
         if include_confidence:
             self.task_spec = provider.with_confidence(self.task_spec)
         if render_mode not in (None, "rgb_array"):
@@ -75,20 +65,19 @@ class KeypointEnv(gym.Env):
             self.spec = dataclasses.replace(registered, kwargs={**registered.kwargs, "render_mode": render_mode})
         domain = DOMAINS[task.domain]
         self._background = backgrounds.BACKGROUNDS[task.background]
-        xml, assets = domain.model_and_assets()
-        xml = add_keypoint_sites(xml, domain.KEYPOINTS)
-        with _quiet_model_warnings():
+        xml, assets = model_xml(domain)
+        with quiet_model_warnings():
             self.physics = domain.physics_from_xml(xml, backgrounds.edit_assets(self._background, assets))
         self._model, self._data = self.physics.model.ptr, self.physics.data.ptr
         if not self._background.floor:
-            backgrounds.hide_floor(self._model, domain.FLOOR_GEOM)
+            backgrounds.hide_floor(self._model, domain.floor_geom)
         self._random = np.random.RandomState(0)  # reseeded from np_random at every reset
         self._task = domain.make_task(self._random)
-        self._substeps = round(domain.CONTROL_TIMESTEP / self._model.opt.timestep)
-        self.metadata = {**self.metadata, "render_fps": round(1 / domain.CONTROL_TIMESTEP)}
+        self._substeps = round(domain.control_timestep / self._model.opt.timestep)
+        self.metadata = {**self.metadata, "render_fps": round(1 / domain.control_timestep)}
 
-        self.robot = Robot(domain, self._model, self._data, task.render.width, task.render.height)
-        self._provider = provider(self.robot, self.task_spec, detector)
+        self.robot = Robot(domain, self._model, self._data, task.render)
+        self._provider = provider(self.robot, self.task_spec, weights)
         self.observation_space = self._provider.space
         self.action_space = spaces.Box(-1.0, 1.0, (self._model.nu,), np.float32)
         self._action_shape = self.action_space.shape
@@ -134,7 +123,7 @@ class KeypointEnv(gym.Env):
         self._random.seed(int(self.np_random.integers(2**31)))
         if self._painter is not None:
             index = options.get("texture")
-            self._paint(int(self.np_random.integers(self._painter.pool_size)) if index is None else index)
+            self._paint(int(self.np_random.integers(self._painter.pool.size)) if index is None else index)
         with self.physics.reset_context():
             self._task.initialize_episode(self.physics)
         self._steps = 0
@@ -235,9 +224,19 @@ class KeypointEnv(gym.Env):
 
 
 def make(task_id: str, **kwargs: Any) -> KeypointEnv:
-    """Creates the env of ``task_id`` (e.g. ``"walker-true-kp"``, ``"cheetah-pixels-textured-v0"``)."""
+    """The env of ``task_id`` (e.g. ``"walker-true-kp"``, ``"cheetah-pixels-textured-v0"``);
+    ``kwargs`` as ``KeypointEnv`` takes them."""
     _refuse_unknown(task_id, kwargs.keys() - set(ENV_KWARGS))  # before the id is looked up
     return KeypointEnv(registry.spec(task_id), **kwargs)
+
+
+def _weights_argument(weights: str | None, detector: str | None) -> str | None:
+    if detector is None:
+        return weights
+    if weights is not None:
+        raise UnknownArgumentError("pass weights= only: detector= is its old name")
+    warnings.warn("kpbench.make(..., detector=) is deprecated: pass weights=", DeprecationWarning, stacklevel=4)
+    return detector
 
 
 def _refuse_unknown(task_id: str, unknown) -> None:

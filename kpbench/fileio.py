@@ -96,3 +96,23 @@ def load_torch_state(path: str | os.PathLike, error: type[Exception]) -> dict:
         return torch.load(path, map_location="cpu", weights_only=True)
     except Exception as problem:  # torch raises UnpicklingError, RuntimeError or EOFError
         raise error(f"{path}: refused or unreadable checkpoint ({str(problem).splitlines()[0]})") from None
+
+
+def file_sha256(path: str | os.PathLike, chunk: int = 1 << 20) -> str:
+    """The hex sha256 of a file's bytes, read in chunks."""
+    import hashlib
+
+    digest = hashlib.sha256()
+    with open(path, "rb") as file:
+        while block := file.read(chunk):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def write_json_atomic(path: str | os.PathLike, data: object, indent: int | None = 2) -> Path:
+    """Writes ``data`` as JSON to ``path`` whole or not at all; returns the path."""
+    import json
+
+    with atomic_path(path) as temporary:
+        temporary.write_text(json.dumps(data, indent=indent))
+    return Path(path)

@@ -8,7 +8,6 @@ those off and the scene kept between frames this renderer reaches about 1,000 fr
 from __future__ import annotations
 
 import atexit
-import dataclasses
 import weakref
 
 import mujoco
@@ -16,21 +15,10 @@ import numpy as np
 
 from kpbench import glbackend
 from kpbench.errors import RenderBackendError
+from kpbench.spec import RenderSettings
 
 #: Geom group that background settings use to hide a geom from the camera (physics unaffected).
 HIDDEN_GEOM_GROUP = 5
-
-
-@dataclasses.dataclass(frozen=True)
-class RenderSettings:
-    """Everything about a frame that can change a score; part of every task's versioned spec."""
-
-    width: int = 128
-    height: int = 128
-    camera: str = "side"
-    shadows: bool = False
-    multisamples: int = 0
-    reflections: bool = False
 
 
 _LIVE: weakref.WeakSet[Renderer] = weakref.WeakSet()

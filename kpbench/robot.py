@@ -1,39 +1,92 @@
 """A domain's declarations resolved against its compiled model: index arrays, no name look-ups
-on the hot path."""
+on the hot path; and the sizes (joints, velocities, keypoints, frame) every space is made of."""
 
 from __future__ import annotations
 
-import types
+import contextlib
+import dataclasses
+import functools
+import logging
 import xml.etree.ElementTree as ET
+from collections.abc import Sequence
 
 import mujoco
 import numpy as np
 
 from kpbench import camera
+from kpbench.domain import Domain, Keypoint
 from kpbench.rendering import HIDDEN_GEOM_GROUP
+from kpbench.spec import RenderSettings, TaskSpec
+from kpbench.tasks import DOMAINS
 
 SITE_PREFIX = "kpbench_"
 
 
-def add_keypoint_sites(xml: str, keypoints: tuple) -> str:
-    """Adds one invisible, massless site per declared keypoint, so that MuJoCo computes the
-    keypoints' world positions during kinematics. Sites carry no mass and never collide: the
+@dataclasses.dataclass(frozen=True)
+class Sizes:
+    """What observation and action spaces are made of, read from the compiled model and the spec."""
+
+    joints: int  # joint positions of the joints observation
+    nv: int  # joint velocities
+    keypoints: int  # ground-truth keypoints
+    actions: int
+    frame: tuple[int, int, int]  # (height, width, 3)
+
+
+def add_keypoint_sites(xml: str, keypoints: Sequence[Keypoint]) -> str:
+    """``xml`` with one invisible, massless site per declared keypoint, so that MuJoCo computes
+    the keypoints' world positions during kinematics. Sites carry no mass and never collide: the
     dynamics are those of the unedited model."""
     root = ET.fromstring(xml)
     bodies = {body.get("name"): body for body in root.iter("body")}
-    for name, body, offset in keypoints:
-        if body not in bodies:
-            raise ValueError(f"keypoint {name!r} names body {body!r}, which the model does not have")
+    for keypoint in keypoints:
+        if keypoint.body not in bodies:
+            raise ValueError(f"keypoint {keypoint.name!r} names body {keypoint.body!r}, which the model does not have")
         ET.SubElement(
-            bodies[body],
+            bodies[keypoint.body],
             "site",
-            name=SITE_PREFIX + name,
-            pos=" ".join(map(str, offset)),
+            name=SITE_PREFIX + keypoint.name,
+            pos=" ".join(map(str, keypoint.offset)),
             size="0.01",
             group=str(HIDDEN_GEOM_GROUP),
             rgba="0 0 0 0",
         )
     return ET.tostring(root, encoding="unicode")
+
+
+def model_xml(domain: Domain) -> tuple[str, dict[str, bytes]]:
+    """The domain's MJCF with its keypoint sites, and the assets it names."""
+    xml, assets = domain.model_and_assets()
+    return add_keypoint_sites(xml, domain.keypoints), assets
+
+
+@contextlib.contextmanager
+def quiet_model_warnings():
+    """Silences dm_control's logger while a model compiles: dm_control's cheetah.xml uses a
+    compiler attribute that MuJoCo now calls deprecated, a warning about dm_control's file that
+    a kpbench user cannot act on."""
+    logger = logging.getLogger("absl")
+    level = logger.level
+    logger.setLevel(logging.ERROR)
+    try:
+        yield
+    finally:
+        logger.setLevel(level)
+
+
+@functools.cache
+def _model_dims(domain_name: str) -> tuple[int, int]:
+    xml, assets = model_xml(DOMAINS[domain_name])
+    with quiet_model_warnings():
+        model = mujoco.MjModel.from_xml_string(xml, assets)
+    return model.nv, model.nu
+
+
+def model_sizes(task: TaskSpec) -> Sizes:
+    """The sizes of ``task``'s model and frames, from a compiled model alone (no physics, no GL)."""
+    domain = DOMAINS[task.domain]
+    nv, nu = _model_dims(task.domain)
+    return Sizes(len(domain.joint_positions), nv, len(domain.keypoints), nu, task.render.frame_shape)
 
 
 class Robot:
@@ -43,22 +96,21 @@ class Robot:
     look-up costs about a microsecond, which adds up on a 50-microsecond step.
     """
 
-    def __init__(
-        self, domain: types.ModuleType, model: mujoco.MjModel, data: mujoco.MjData, width: int, height: int
-    ) -> None:
+    def __init__(self, domain: Domain, model: mujoco.MjModel, data: mujoco.MjData, render: RenderSettings) -> None:
         self.domain = domain
-        self.keypoint_names = tuple(name for name, _, _ in domain.KEYPOINTS)
-        self.joint_names = tuple(domain.JOINT_POSITIONS)
-        self.camera_id = model.camera(domain.CAMERA).id
+        self.keypoint_names = domain.keypoint_names
+        self.joint_names = domain.joint_positions
+        self.camera_id = model.camera(render.camera).id
         self.fovy = float(model.cam_fovy[self.camera_id])
-        self.width, self.height = width, height
+        self.width, self.height = render.width, render.height
         self.nv = model.nv
-        self._qpos_index = np.array([model.jnt_qposadr[model.joint(name).id] for name in domain.JOINT_POSITIONS])
+        self.sizes = Sizes(len(self.joint_names), model.nv, len(self.keypoint_names), model.nu, render.frame_shape)
+        qpos_index = np.array([model.jnt_qposadr[model.joint(name).id] for name in self.joint_names])
         # Where the joints observation (positions, then every velocity) sits inside state().
         self.velocity_slice = slice(model.nq, model.nq + model.nv)
-        self.joint_state_index = np.concatenate([self._qpos_index, np.arange(model.nq, model.nq + model.nv)])
+        self.joint_state_index = np.concatenate([qpos_index, np.arange(model.nq, model.nq + model.nv)])
         self._sites = np.array([model.site(SITE_PREFIX + name).id for name in self.keypoint_names])
-        self._intrinsic = camera.intrinsic(self.fovy, width, height)
+        self._intrinsic = camera.intrinsic(self.fovy, self.width, self.height)
         self._intrinsic_t = self._intrinsic.T.copy()
         self._qpos, self.qvel, self._act = data.qpos, data.qvel, data.act
         first = int(self._sites[0])
@@ -76,14 +128,8 @@ class Robot:
 
     @property
     def num_keypoints(self) -> int:
+        """K, the number of ground-truth keypoints."""
         return len(self.keypoint_names)
-
-    def joint_positions(self) -> np.ndarray:
-        return self._qpos[self._qpos_index]
-
-    def keypoints_world(self) -> np.ndarray:
-        """(K, 3) keypoints in the world frame."""
-        return self._site_xpos[self._sites] if self._keypoint_xpos is None else self._keypoint_xpos.copy()
 
     def keypoints_camera(self) -> np.ndarray:
         """(K, 3) keypoints in the tracking camera's frame (bounded however far the robot runs)."""
@@ -99,4 +145,5 @@ class Robot:
         return np.concatenate((self._qpos, self.qvel, self._act))
 
     def camera_matrix(self) -> np.ndarray:
+        """The 3x4 world -> pixel projection matrix of the tracking camera now."""
         return camera.matrix(self._cam_xpos, self._cam_xmat, self.fovy, self.width, self.height)

@@ -5,24 +5,25 @@
 
 Run it from the repository's folder. Each detector is trained by the ordinary `kpbench detector
 train` command (recorded in its card), on its standard dataset, then copied into
-kpbench/detector/shipped/NAME/ (the weights there before are kept as NAME-vN for the task versions
-that pin them). Its card's quality report is then computed afresh (as `kpbench detector eval`
-does) on its dataset's test split and on the frames of SPLITS. The black detectors come first:
-the textured ones are distilled from them. The script prints the sha256 pins for
-`registry.VERSIONS`: shipping new weights means declaring a new task version.
+kpbench/observations/shipped/NAME-vVERSION/ and listed in that folder's manifest.json under its
+sha256 (earlier versions' folders stay, so their tasks keep loading). Its card's quality report
+is then computed afresh (as `kpbench detector eval` does) on its dataset's test split and on the
+frames of SPLITS. The black detectors come first: the textured ones are distilled from them.
+Shipping new weights means a new task version: raise VERSION, and add the `WeightsPin` lines the
+script prints to `kpbench.registry.WEIGHTS`.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import shutil
 import subprocess
 import sys
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-SHIPPED = Path(__file__).resolve().parents[1] / "kpbench" / "detector" / "shipped"
+SHIPPED = Path(__file__).resolve().parents[1] / "kpbench" / "observations" / "shipped"
+VERSION = 2  # the learned-kp task version the recipes below produced
 # name -> (dataset, extra options). v1 (issue 12): every detector trains on the v1 datasets, which
 # add the reference policies' frames; the black ones fine-tune their earlier weights with the
 # rotation-equivariance loss and the separation and concentration priors (a running cheetah flips,
@@ -36,7 +37,7 @@ PRIORS = ["--equivariance", "1", "--separation", "0.01", "--concentration", "0.0
 def _distilled(black: str, steps: int) -> list[str]:
     """A textured detector's options: it starts from its robot's black detector and learns that
     detector's keypoints (also rotated: equivariance anchored on the teacher) on textured frames."""
-    teacher = f"kpbench/detector/shipped/{black}"
+    teacher = f"kpbench/observations/shipped/{black}-v{VERSION}"
     recipe = ["--distill", "1", "--target", "black", "--equivariance", "1"]
     return ["--init", teacher, "--teacher", teacher, *recipe, "--steps", str(steps), "--lr", "5e-4"]
 
@@ -44,11 +45,11 @@ def _distilled(black: str, steps: int) -> list[str]:
 DETECTORS = {
     "cheetah-black": (
         "cheetah-black-30k-v1",
-        ["--init", "kpbench/detector/shipped/cheetah-black-v0", "--steps", "4000", "--lr", "5e-4", *PRIORS],
+        ["--init", "kpbench/observations/shipped/cheetah-black-v0", "--steps", "4000", "--lr", "5e-4", *PRIORS],
     ),
     "walker-black": (
         "walker-black-30k-v1",
-        ["--init", "kpbench/detector/shipped/walker-black-v1", "--steps", "4000", "--lr", "5e-4", *PRIORS],
+        ["--init", "kpbench/observations/shipped/walker-black-v1", "--steps", "4000", "--lr", "5e-4", *PRIORS],
     ),
     "cheetah-textured": ("cheetah-textured-30k-v2", _distilled("cheetah-black", 8000)),
     "walker-textured": ("walker-textured-30k-v1", _distilled("walker-black", 9000)),
@@ -70,34 +71,22 @@ COMMON = ["--lr-schedule", "cosine", "--seed", "0", "--eval-every", "1000"]
 
 
 def train(name: str, runs: Path, threads: int) -> Path:
+    """Trains detector ``name`` into ``runs`` and installs it; returns its shipped folder."""
+    from kpbench.observations import weights
+
     dataset, extra = DETECTORS[name]
     out = runs / name
     command = ["kpbench", "detector", "train", "--dataset", dataset, "--out", str(out), *COMMON, *extra]
     log = runs / f"{name}.log"
-    keep_pinned_weights(name)  # first: a fine-tuning starts from the weights it moves aside
     with open(log, "w") as handle:
         executable = [str(Path(sys.executable).with_name("kpbench")), *command[1:], "--threads", str(threads)]
         subprocess.run(executable, stdout=handle, stderr=subprocess.STDOUT, check=True)
-    target = SHIPPED / name
+    target = SHIPPED / f"{name}-v{VERSION}"
     target.mkdir(parents=True, exist_ok=True)
-    for file in ("detector.safetensors", "detector.json"):
+    for file in (weights.WEIGHTS, weights.CONFIG):
         shutil.copyfile(out / file, target / file)
+    weights.add_to_manifest(target)
     return target
-
-
-def keep_pinned_weights(name: str) -> None:
-    """Moves the installed weights aside to NAME-vN, N the newest task version pinning them, so
-    that version's tasks keep loading them (``provider.shipped_detector`` looks there)."""
-    from kpbench import registry
-    from kpbench.detector.provider import WEIGHTS_FILE, weights_sha256
-
-    target = SHIPPED / name
-    if not (target / WEIGHTS_FILE).is_file():
-        return
-    digest = weights_sha256(target)
-    pinned = [task.version for task in registry.REGISTRY.values() if task.detector == digest]
-    if pinned and not (SHIPPED / f"{name}-v{max(pinned)}").exists():
-        shutil.move(target, SHIPPED / f"{name}-v{max(pinned)}")
 
 
 def write_card(name: str) -> None:
@@ -105,10 +94,11 @@ def write_card(name: str) -> None:
     ``SPLITS`` (each also cross-fitted), as ``kpbench detector eval`` reports them."""
     from kpbench import datasets, software
     from kpbench.datasets.reader import KeypointFrames
-    from kpbench.detector import evaluate, weights
-    from kpbench.fileio import atomic_path
+    from kpbench.detector import evaluate
+    from kpbench.fileio import write_json_atomic
+    from kpbench.observations import weights
 
-    folder = SHIPPED / name
+    folder = SHIPPED / f"{name}-v{VERSION}"
     detector, card = weights.load(folder)
     domain, background = name.split("-", 1)
     splits = {
@@ -122,8 +112,7 @@ def write_card(name: str) -> None:
     card["quality"] = report.pop("test")
     card["quality_by_split"] = report
     card["software"] = software.versions()  # what the quality above was computed with
-    with atomic_path(folder / "detector.json") as temporary:
-        temporary.write_text(json.dumps(card, indent=2))
+    write_json_atomic(folder / weights.CONFIG, card)
     print(f"{name}:\n{evaluate.table({'test': card['quality'], **report}, names)}")
 
 
@@ -143,12 +132,14 @@ def main() -> None:
                 print(f"installed {target}")
     for name in names:
         write_card(name)
-    from kpbench.detector.provider import weights_sha256
+    from kpbench.observations.weights import weights_sha256
 
-    print("pins for registry.VERSIONS:")
+    print("declarations for kpbench.registry.WEIGHTS:")
     for name in DETECTORS:
-        if (SHIPPED / name).exists():
-            print(f'    "{name}": "{weights_sha256(SHIPPED / name)}",')
+        folder = SHIPPED / f"{name}-v{VERSION}"
+        if folder.exists():
+            domain, family = name.split("-", 1)
+            print(f'    WeightsPin({VERSION}, "{domain}", "{family}", "{weights_sha256(folder)}", "WHY"),')
 
 
 if __name__ == "__main__":

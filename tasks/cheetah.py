@@ -6,32 +6,26 @@ import numpy as np
 from dm_control.suite import base, common
 from dm_control.suite import cheetah as suite_cheetah
 
+from kpbench.domain import Domain, Keypoint
+
 NAME = "cheetah"
-SUITE_TASK = "run"
 CONTROL_TIMESTEP = 0.01  # one physics step per control step, as in dm_control's cheetah-run
-EPISODE_STEPS = 1000
-CAMERA = "side"
-FLOOR_GEOM = "ground"
 
 # Every joint position but the unbounded horizontal root position "rootx", in model order.
 JOINT_POSITIONS = ("rootz", "rooty", "bthigh", "bshin", "bfoot", "fthigh", "fshin", "ffoot")
 
-# Root ranges of the "pose" dataset source (rootx in metres, rootz in metres from the initial
-# torso height, rooty in radians); the joints are drawn within their limits.
-POSE_ROOT_RANGES = {"rootx": (0.0, 20.0), "rootz": (-0.25, 0.25), "rooty": (-0.5, 0.5)}
-
-# (name, body, offset in the body's frame, metres): joints and the extremities of the limbs.
-# Toe and head offsets are the far ends of the foot and head capsules.
+# Joints and the extremities of the limbs; toe and head offsets are the far ends of the foot and
+# head capsules.
 KEYPOINTS = (
-    ("head", "torso", (0.715, 0.0, 0.196)),
-    ("back_hip", "bthigh", (0.0, 0.0, 0.0)),
-    ("back_knee", "bshin", (0.0, 0.0, 0.0)),
-    ("back_ankle", "bfoot", (0.0, 0.0, 0.0)),
-    ("back_toe", "bfoot", (0.054, 0.0, -0.188)),
-    ("front_hip", "fthigh", (0.0, 0.0, 0.0)),
-    ("front_knee", "fshin", (0.0, 0.0, 0.0)),
-    ("front_ankle", "ffoot", (0.0, 0.0, 0.0)),
-    ("front_toe", "ffoot", (0.084, 0.0, -0.128)),
+    Keypoint("head", "torso", (0.715, 0.0, 0.196)),
+    Keypoint("back_hip", "bthigh"),
+    Keypoint("back_knee", "bshin"),
+    Keypoint("back_ankle", "bfoot"),
+    Keypoint("back_toe", "bfoot", (0.054, 0.0, -0.188)),
+    Keypoint("front_hip", "fthigh"),
+    Keypoint("front_knee", "fshin"),
+    Keypoint("front_ankle", "ffoot"),
+    Keypoint("front_toe", "ffoot", (0.084, 0.0, -0.128)),
 )
 
 
@@ -41,8 +35,26 @@ def model_and_assets() -> tuple[str, dict[str, bytes]]:
 
 
 def physics_from_xml(xml: str, assets: dict[str, bytes]) -> suite_cheetah.Physics:
+    """dm_control's cheetah ``Physics`` of ``xml``."""
     return suite_cheetah.Physics.from_xml_string(xml, assets)
 
 
 def make_task(random: np.random.RandomState) -> base.Task:
+    """dm_control's cheetah-run task (reward: forward speed, saturating at 10 m/s)."""
     return suite_cheetah.Cheetah(random=random)
+
+
+DOMAIN = Domain(
+    name=NAME,
+    suite_task="run",
+    control_timestep=CONTROL_TIMESTEP,
+    episode_steps=1000,
+    camera="side",
+    floor_geom="ground",
+    joint_positions=JOINT_POSITIONS,
+    keypoints=KEYPOINTS,
+    pose_root_ranges={"rootx": (0.0, 20.0), "rootz": (-0.25, 0.25), "rooty": (-0.5, 0.5)},
+    model_and_assets=model_and_assets,
+    physics_from_xml=physics_from_xml,
+    make_task=make_task,
+)

@@ -14,7 +14,8 @@ def test_matrix_and_projection_match_dm_control(make_env):
     expected = engine.Camera(physics, 128, 128, camera_id).matrix
     np.testing.assert_allclose(env.robot.camera_matrix(), expected, rtol=1e-9, atol=1e-9)
 
-    world = env.robot.keypoints_world()
+    sites = [env.physics.model.name2id(f"kpbench_{name}", "site") for name in env.robot.keypoint_names]
+    world = env.physics.data.site_xpos[sites]
     homogeneous = np.c_[world, np.ones(len(world))] @ expected.T
     pixels = homogeneous[:, :2] / homogeneous[:, 2:]
     np.testing.assert_allclose(env.robot.project(env.robot.keypoints_camera()), pixels, atol=1e-3)

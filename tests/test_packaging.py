@@ -23,8 +23,11 @@ def test_wheel_installs_and_makes_a_task_outside_the_checkout(tmp_path):
     (wheel,) = wheels.glob("kpbench-*.whl")
     names = zipfile.ZipFile(wheel).namelist()
     assert "kpbench/tasks/cheetah.py" in names and "kpbench/tasks/walker.py" in names
-    for shipped in ("cheetah-black", "cheetah-textured", "walker-black", "walker-textured", "walker-black-v0"):
-        assert f"kpbench/detector/shipped/{shipped}/detector.safetensors" in names
+    from kpbench.observations import weights
+
+    assert "kpbench/observations/shipped/manifest.json" in names
+    for folder in weights.manifest().values():
+        assert f"kpbench/observations/shipped/{folder}/detector.safetensors" in names
     assert "kpbench/baselines/ppo.toml" in names and "kpbench/baselines/walker-learned-kp.toml" in names
 
     fresh = tmp_path / "venv"

@@ -1,3 +1,5 @@
+import dataclasses
+
 import gymnasium
 import numpy as np
 import pytest
@@ -35,32 +37,85 @@ def test_background_and_version_parse():
     assert task.render.width == task.render.height == 128 and not task.render.shadows
 
 
+def _with(*extra):
+    """The shipped registry plus ``extra`` declarations."""
+    return registry.Registry((*registry.declarations(), *extra))
+
+
 def test_unversioned_id_is_the_newest(monkeypatch):
-    new = max(registry.VERSIONS) + 1
-    monkeypatch.setitem(registry.VERSIONS, new, dict(registry.VERSIONS[0]))
-    registry.rebuild()
-    try:
-        assert kpbench.spec("walker-joints").version == new
-        assert kpbench.spec("walker-joints-v0").version == 0
-        assert f"walker-joints-v{new}" in kpbench.list_tasks() and "walker-joints-v0" not in kpbench.list_tasks()
-    finally:
-        monkeypatch.delitem(registry.VERSIONS, new)
-        registry.rebuild()
+    new = 7
+    bumped = [dataclasses.replace(kpbench.spec(t), version=new) for t in kpbench.list_tasks() if "-joints" in t]
+    monkeypatch.setattr(registry, "REGISTRY", _with(*bumped))
+    assert kpbench.spec("walker-joints").version == new
+    assert kpbench.spec("walker-joints-v0").version == 0
+    assert f"walker-joints-v{new}" in kpbench.list_tasks() and "walker-joints-v0" not in kpbench.list_tasks()
 
 
-def test_a_version_that_names_its_tasks_bumps_only_those(monkeypatch):
-    new = max(registry.VERSIONS) + 1
-    monkeypatch.setitem(registry.VERSIONS, new, dict(registry.VERSIONS[0], tasks=("walker-joints-textured",)))
-    registry.rebuild()
+def test_a_new_version_bumps_only_the_tasks_it_declares(monkeypatch):
+    bumped = dataclasses.replace(kpbench.spec("walker-joints-textured"), version=3)
+    monkeypatch.setattr(registry, "REGISTRY", _with(bumped))
+    assert kpbench.spec("walker-joints-textured").version == 3
+    assert kpbench.spec("walker-joints").version == kpbench.spec("walker-joints-v0").version == 0
+    assert registry.newest(kpbench.spec("walker-joints-textured-v0")).version == 3
+    with pytest.raises(UnknownTaskError):
+        kpbench.spec("cheetah-joints-v3")
+
+
+def test_a_task_declared_twice_is_refused():
+    with pytest.raises(ValueError, match="walker-joints-v0 is declared twice"):
+        _with(kpbench.spec("walker-joints"))
+
+
+def test_the_registry_is_built_once_and_not_by_side_effects():
+    assert not hasattr(registry, "rebuild") and not hasattr(registry, "VERSIONS")
+    assert tuple(registry.REGISTRY.specs.values()) == registry.declarations()
+
+
+def test_each_weights_pin_declares_learned_kp_on_its_family_s_backgrounds():
+    from kpbench.backgrounds import BACKGROUNDS
+
+    learned = {t.id: t for t in registry.declarations() if t.observation == "learned-kp"}
+    expected = {
+        (pin.domain, background, pin.version): pin.sha256
+        for pin in registry.WEIGHTS
+        for background, b in BACKGROUNDS.items()
+        if b.detector_family == pin.family
+    }
+    assert {(t.domain, t.background, t.version): t.weights_sha256 for t in learned.values()} == expected
+    assert {t.weights_sha256 for t in registry.declarations() if t.observation != "learned-kp"} == {None}
+
+
+def test_every_id_of_the_old_version_table_is_still_declared():
+    # The ids of the registry before it became typed records (VERSIONS 0, 1, 2): none may vanish.
+    old = {
+        f"{d}-{o}{b}-v0"
+        for d in ("cheetah", "walker")
+        for o in ("joints", "true-kp", "pixels", "learned-kp")
+        for b in ("", "-textured", "-textured-heldout", "-default")
+    }
+    old |= {"walker-learned-kp-v1"} | {
+        f"{d}-learned-kp{b}-v2"
+        for d in ("cheetah", "walker")
+        for b in ("", "-textured", "-textured-heldout", "-default")
+    }
+    assert set(kpbench.list_tasks(all_versions=True)) == old
+
+
+@pytest.mark.parametrize(
+    "task_id", ["walker-joints", "cheetah-pixels-textured", "walker-learned-kp", "cheetah-true-kp"]
+)
+def test_observation_shape_from_the_spec_equals_the_env_s(task_id):
+    env = kpbench.make(task_id)
     try:
-        assert kpbench.spec("walker-joints-textured").version == new
-        assert kpbench.spec("walker-joints").version == kpbench.spec("walker-joints-v0").version == 0
-        assert registry.newest(kpbench.spec("walker-joints-textured-v0")).version == new
-        with pytest.raises(UnknownTaskError):
-            kpbench.spec(f"cheetah-joints-v{new}")
+        assert kpbench.observation_shape(task_id) == env.observation_space.shape
     finally:
-        monkeypatch.delitem(registry.VERSIONS, new)
-        registry.rebuild()
+        env.close()
+
+
+@pytest.mark.parametrize("bad", ["", None, 3])
+def test_an_empty_or_non_string_id_is_a_clear_error(bad):
+    with pytest.raises(UnknownTaskError, match="non-empty string"):
+        kpbench.make(bad)
 
 
 def test_learned_kp_tasks_are_at_v2_and_their_old_versions_stay():
@@ -70,7 +125,7 @@ def test_learned_kp_tasks_are_at_v2_and_their_old_versions_stay():
     for old_id in ("walker-learned-kp-v0", "walker-learned-kp-v1", "cheetah-learned-kp-textured-v0"):
         old = kpbench.spec(old_id)
         new = registry.newest(old)
-        assert new.version == 2 and old.detector != new.detector
+        assert new.version == 2 and old.weights_sha256 != new.weights_sha256
         assert old.render == new.render and old.episode_steps == new.episode_steps
     with pytest.raises(UnknownTaskError):
         kpbench.spec("cheetah-learned-kp-v1")  # versions are per task: cheetah went from v0 to v2

@@ -51,7 +51,7 @@ class RandomActions(Source):
 
 class RandomPoses(Source):
     """Independent random joint configurations within the joint limits, with random root pitch,
-    height and position (ranges in the domain's ``POSE_ROOT_RANGES``), at rest. Each "episode"
+    height and position (ranges in the domain's ``pose_root_ranges``), at rest. Each "episode"
     shares one background texture. ``pose:full-pitch``: any pitch, upside down included (a
     running cheetah flips over)."""
 
@@ -63,7 +63,7 @@ class RandomPoses(Source):
         model = env.physics.model
         limited = np.flatnonzero(model.jnt_limited == 1)
         low, high = model.jnt_range[limited].T
-        ranges = dict(env.robot.domain.POSE_ROOT_RANGES)
+        ranges = dict(env.robot.domain.pose_root_ranges)
         if self.full_pitch:
             ranges["rooty"] = (-np.pi, np.pi)
         roots = {model.jnt_qposadr[model.name2id(j, "joint")]: r for j, r in ranges.items()}

@@ -11,8 +11,8 @@ import torch
 from tqdm import tqdm
 
 from kpbench import bench
-from kpbench.detector.inference import OnnxDetector
-from kpbench.detector.model import ARCHS, DetectorConfig, KeypointDetector
+from kpbench.observations.network import ARCHS, DetectorConfig, KeypointDetector
+from kpbench.observations.onnx_detector import OnnxDetector
 
 INFERENCE_BATCHES = (1, 8, 64)
 

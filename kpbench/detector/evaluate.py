@@ -22,7 +22,7 @@ import numpy as np
 import torch
 
 from kpbench.datasets.reader import KeypointFrames
-from kpbench.detector.model import DetectorConfig, KeypointDetector
+from kpbench.observations.network import DetectorConfig, KeypointDetector
 
 PCA_COMPONENTS = 20
 # Still and moving frames are the lowest and highest quarters of true motion: a robot's typical

@@ -9,7 +9,7 @@ import torch
 
 from kpbench import media
 from kpbench.detector import evaluate
-from kpbench.detector.model import KeypointDetector
+from kpbench.observations.network import KeypointDetector
 
 
 def to_pixels(keypoints: np.ndarray, width: int = 128) -> np.ndarray:

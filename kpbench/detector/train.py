@@ -23,11 +23,12 @@ from tqdm import tqdm
 
 from kpbench import software
 from kpbench.datasets import rerender, resolve, schema
-from kpbench.detector import evaluate, weights
-from kpbench.detector.model import DetectorConfig, KeypointDetector
+from kpbench.detector import evaluate
 from kpbench.detector.pictures import overlay_grid, reconstruction_grid
 from kpbench.fileio import atomic_path, portable_path
 from kpbench.media import save_png
+from kpbench.observations import weights
+from kpbench.observations.network import DetectorConfig, KeypointDetector
 
 
 def _partners(episode: np.ndarray) -> list[np.ndarray]:
@@ -86,7 +87,7 @@ class Recipe:
     def describe(self) -> dict[str, Any]:
         """For the card: the recipe, with the teacher and start weights by sha256, and the
         privileged signal it trained on, if any."""
-        from kpbench.detector.provider import weights_sha256
+        from kpbench.observations.weights import weights_sha256
 
         described = dataclasses.asdict(self)
         for name in ("teacher", "init"):

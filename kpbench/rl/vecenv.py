@@ -37,7 +37,7 @@ class RslRlVecEnv(VecEnv):
         **kwargs: Any,
     ) -> None:
         self.envs = make_vec(task_id, num_envs, vectorization, autoreset_mode="same_step", **kwargs)
-        self.task_spec = self.envs.call("task_spec")[0]  # with detector=, not the registry's spec
+        self.task_spec = self.envs.call("task_spec")[0]  # with weights=, not the registry's spec
         self.num_envs = num_envs
         self.num_actions = int(np.prod(self.envs.single_action_space.shape))
         self.max_episode_length = self.task_spec.episode_steps

@@ -2,7 +2,7 @@ import numpy as np
 import torch
 
 from kpbench.detector import evaluate
-from kpbench.detector.model import DetectorConfig, KeypointDetector
+from kpbench.observations.network import DetectorConfig, KeypointDetector
 
 
 class _Constant(KeypointDetector):
@@ -70,7 +70,7 @@ def test_the_eval_command_prints_every_split_and_writes_json(small_dataset, tmp_
     import json
 
     from kpbench.cli import main
-    from kpbench.detector import weights
+    from kpbench.observations import weights
 
     torch.manual_seed(0)
     weights.save(KeypointDetector(DetectorConfig(keypoints=4)), tmp_path / "d")

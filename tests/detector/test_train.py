@@ -6,9 +6,9 @@ import pytest
 import torch
 
 from kpbench import software
-from kpbench.detector import weights
-from kpbench.detector.model import DetectorConfig
 from kpbench.detector.train import Recipe, learning_rate, train
+from kpbench.observations import weights
+from kpbench.observations.network import DetectorConfig
 
 
 def test_learning_rate_schedules():
@@ -55,7 +55,7 @@ def test_episode_video(tmp_path):
     import cv2
 
     from kpbench.detector import pictures
-    from kpbench.detector.model import KeypointDetector
+    from kpbench.observations.network import KeypointDetector
 
     out = tmp_path / "episode.mp4"
     pictures.episode_video(KeypointDetector(DetectorConfig()), "cheetah-pixels", out, steps=9)
@@ -80,8 +80,8 @@ def test_rotate_moves_a_point_where_its_matrix_says():
 def test_spread_is_zero_for_a_one_cell_heatmap_and_grows_with_width():
     import torch
 
-    from kpbench.detector.model import spatial_softmax
     from kpbench.detector.train import spread
+    from kpbench.observations.network import spatial_softmax
 
     sharp = torch.full((1, 2, 16, 16), -1e4)
     sharp[0, 0, 3, 12] = 0.0
@@ -110,9 +110,9 @@ def test_overlap_is_one_for_coincident_keypoints_and_vanishes_when_apart():
 def test_cross_background_distillation_moves_textured_keypoints_to_the_black_teacher_s(small_dataset, tmp_path):
     from kpbench.datasets import rerender
     from kpbench.datasets.reader import KeypointFrames
-    from kpbench.detector import evaluate, provider
+    from kpbench.detector import evaluate
 
-    teacher_folder = provider.SHIPPED / "walker-black-v1"  # a fixed teacher: the weights walker-learned-kp-v1 pins
+    teacher_folder = weights.SHIPPED / "walker-black-v1"  # a fixed teacher: the weights walker-learned-kp-v1 pins
     teacher, _ = weights.load(teacher_folder)
     test = evaluate.Split.load(small_dataset, "test")
     black = rerender.on_background(KeypointFrames(small_dataset, "test").info(), test.qpos, test.qvel, progress=False)
@@ -128,7 +128,7 @@ def test_cross_background_distillation_moves_textured_keypoints_to_the_black_tea
     assert student.config == teacher.config  # a fine-tuning keeps its start's config
     training = card["training"]
     assert training["privileged_signal"].startswith("the black re-render") and training["target"] == "black"
-    assert training["teacher"]["sha256"] == training["init"]["sha256"] == provider.weights_sha256(teacher_folder)
+    assert training["teacher"]["sha256"] == training["init"]["sha256"] == weights.weights_sha256(teacher_folder)
 
 
 def test_a_recipe_refuses_half_a_distillation():
@@ -141,10 +141,10 @@ def test_a_recipe_refuses_half_a_distillation():
 def test_equivariance_with_a_teacher_teaches_the_teacher_s_keypoints_in_any_orientation(small_dataset, tmp_path):
     from kpbench.datasets import rerender
     from kpbench.datasets.reader import KeypointFrames
-    from kpbench.detector import evaluate, provider
+    from kpbench.detector import evaluate
     from kpbench.detector.train import rotate
 
-    teacher_folder = str(provider.SHIPPED / "walker-black-v1")
+    teacher_folder = str(weights.SHIPPED / "walker-black-v1")
     teacher, _ = weights.load(teacher_folder)
     test = evaluate.Split.load(small_dataset, "test")
     black = rerender.on_background(KeypointFrames(small_dataset, "test").info(), test.qpos, test.qvel, progress=False)

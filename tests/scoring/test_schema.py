@@ -1,4 +1,5 @@
 import copy
+import dataclasses
 
 import pytest
 
@@ -96,18 +97,14 @@ def test_all_problems_are_reported_at_once():
 
 
 def test_a_task_version_that_is_not_current_is_rejected(monkeypatch):
-    new = max(registry.VERSIONS) + 1
-    monkeypatch.setitem(registry.VERSIONS, new, registry.VERSIONS[0])
-    registry.rebuild()
-    try:
-        problems = validate(submission(), "old.json")
-        assert (
-            f"old.json: results.cheetah-joints-v0.task: version 0 is not current; re-run on cheetah-joints-v{new}"
-            in problems
-        )
-    finally:
-        monkeypatch.delitem(registry.VERSIONS, new)
-        registry.rebuild()
+    new = 5
+    bumped = dataclasses.replace(registry.spec("cheetah-joints"), version=new)
+    monkeypatch.setattr(registry, "REGISTRY", registry.Registry((*registry.declarations(), bumped)))
+    problems = validate(submission(), "old.json")
+    assert (
+        f"old.json: results.cheetah-joints-v0.task: version 0 is not current; re-run on cheetah-joints-v{new}"
+        in problems
+    )
 
 
 def test_not_an_object():

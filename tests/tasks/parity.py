@@ -16,11 +16,11 @@ def assert_matches_dm_control(domain: str, seed: int = 5) -> None:
     ours.reset(seed=seed)
     # kpbench seeds dm_control's RandomState from the Gymnasium seed; do the same for the suite env.
     dm_seed = int(seeding.np_random(seed)[0].integers(2**31))
-    theirs = suite.load(domain, module.SUITE_TASK, task_kwargs={"random": dm_seed})
+    theirs = suite.load(domain, module.suite_task, task_kwargs={"random": dm_seed})
     timestep = theirs.reset()
-    assert theirs.control_timestep() == module.CONTROL_TIMESTEP
+    assert theirs.control_timestep() == module.control_timestep
     np.testing.assert_array_equal(ours.physics.get_state(), theirs.physics.get_state())
-    actions = np.random.default_rng(0).uniform(-1, 1, (module.EPISODE_STEPS, 6))
+    actions = np.random.default_rng(0).uniform(-1, 1, (module.episode_steps, ours.action_space.shape[0]))
     for step, action in enumerate(actions):
         _, reward, terminated, truncated, _ = ours.step(action)
         timestep = theirs.step(action)
@@ -33,10 +33,10 @@ def assert_matches_dm_control(domain: str, seed: int = 5) -> None:
 
 def assert_keypoints_declared(domain: str, count: int) -> None:
     module = DOMAINS[domain]
-    names = [name for name, _, _ in module.KEYPOINTS]
+    names = list(module.keypoint_names)
     assert len(names) == len(set(names)) == count
     env = kpbench.make(f"{domain}-true-kp")
     bodies = {env.physics.model.id2name(i, "body") for i in range(env.physics.model.nbody)}
-    assert {body for _, body, _ in module.KEYPOINTS} <= bodies
+    assert {keypoint.body for keypoint in module.keypoints} <= bodies
     assert env.observation_space.shape == (3 * count + 9,)
     env.close()

@@ -9,12 +9,16 @@ import torch
 
 import kpbench
 from kpbench import registry
-from kpbench.detector import provider, weights
-from kpbench.detector.model import DetectorConfig, KeypointDetector
+from kpbench.observations import weights
+from kpbench.observations.network import DetectorConfig, KeypointDetector
 
 from conftest import random_actions
 
-SHIPPED = ["cheetah-black", "cheetah-textured", "walker-black", "walker-textured"]
+CURRENT = ["cheetah-black-v2", "cheetah-textured-v2", "walker-black-v2", "walker-textured-v2"]
+
+
+def _shipped(task_id: str):
+    return weights.shipped(kpbench.spec(task_id).weights_sha256)
 
 
 @pytest.fixture(scope="module")
@@ -25,35 +29,49 @@ def own_detector(tmp_path_factory):
     return folder
 
 
-@pytest.mark.parametrize("name", SHIPPED)
+@pytest.mark.parametrize("name", CURRENT)
 def test_shipped_weights_are_the_ones_the_current_version_pins(name):
-    folder = provider.SHIPPED / name
-    pins = registry.VERSIONS[max(registry.VERSIONS)]["detectors"]
-    assert provider.weights_sha256(folder) == pins[name]
-    assert (folder / provider.WEIGHTS_FILE).stat().st_size <= 2_000_000
+    folder = weights.SHIPPED / name
+    domain, family = name.split("-")[:2]
+    (pin,) = [p for p in registry.WEIGHTS if (p.domain, p.family, p.version) == (domain, family, 2)]
+    assert weights.weights_sha256(folder) == pin.sha256 and weights.shipped(pin.sha256) == folder
+    assert (folder / weights.WEIGHTS).stat().st_size <= 2_000_000
     _, card = weights.load(folder)
+    assert card["sha256"] == pin.sha256
     assert card["dataset"]["sha256"] and card["training"]["command"].startswith("kpbench detector train")
     assert set(card["quality"]["error_pct_of_width"]) == {"detector", "mean_pose", "random_init", "pca20"}
 
 
-def test_every_learned_kp_spec_pins_the_detector_of_its_background():
+def test_the_manifest_addresses_every_shipped_file_by_its_content():
+    manifest = weights.manifest()
+    folders = {f.name for f in weights.SHIPPED.iterdir() if f.is_dir()}
+    assert set(manifest.values()) == folders and len(manifest) == len(folders)
+    for sha256, folder in manifest.items():
+        assert weights.weights_sha256(weights.SHIPPED / folder) == sha256, folder
+    assert {pin.sha256 for pin in registry.WEIGHTS} == set(manifest)  # every file is pinned, every pin shipped
+
+
+def test_every_learned_kp_spec_pins_the_weights_of_its_background_s_family():
+    from kpbench.backgrounds import BACKGROUNDS
+
     for task_id in kpbench.list_tasks():
         task = kpbench.spec(task_id)
         if task.observation == "learned-kp":
-            family = "black" if task.background == "black" else "textured"
-            assert task.detector == provider.weights_sha256(provider.SHIPPED / f"{task.domain}-{family}")
+            family = BACKGROUNDS[task.background].detector_family
+            assert _shipped(task_id).name == f"{task.domain}-{family}-v2", task_id
         else:
-            assert task.detector is None
+            assert task.weights_sha256 is None
 
 
 def test_every_task_version_finds_the_weights_it_pins():
     for task_id in kpbench.list_tasks(all_versions=True):
         task = kpbench.spec(task_id)
         if task.observation == "learned-kp":
-            folder = provider.shipped_detector(task.domain, task.background, task.detector)
-            assert provider.weights_sha256(folder) == task.detector, task_id
-    old = provider.shipped_detector("walker", "black", kpbench.spec("walker-learned-kp-v0").detector)
-    assert old.name == "walker-black-v0" and provider.shipped_detector("walker", "black").name == "walker-black"
+            assert weights.weights_sha256(_shipped(task_id)) == task.weights_sha256, task_id
+    assert _shipped("walker-learned-kp-v0").name == "walker-black-v0"
+    assert _shipped("walker-learned-kp-v1").name == "walker-black-v1"
+    with pytest.raises(weights.WeightsError, match="no shipped detector weights have sha256 000000000000"):
+        weights.shipped("0" * 64)
 
 
 def test_an_old_version_still_observes_with_its_own_weights(make_env):
@@ -70,7 +88,7 @@ def test_observation_is_the_detectors_keypoints_then_joint_velocities(make_env):
     observation, _ = env.reset(seed=4)
     joint_observation, _ = joints.reset(seed=4)
     assert observation.shape == (29,) and env.observation_space.contains(observation)
-    detector, _ = weights.load(provider.shipped_detector("walker", "black"))
+    detector, _ = weights.load(_shipped("walker-learned-kp"))
     with torch.no_grad():
         keypoints, _ = detector(torch.from_numpy(env.render()[None]))
     np.testing.assert_allclose(observation[:20], keypoints.numpy().ravel(), atol=1e-6)
@@ -80,10 +98,10 @@ def test_observation_is_the_detectors_keypoints_then_joint_velocities(make_env):
     assert joints.observed_keypoints_2d(joint_observation) is None
 
 
-def test_own_detector_changes_the_spec_and_the_observation(make_env, own_detector):
-    env = make_env("cheetah-learned-kp", detector=str(own_detector))
-    shipped_sha = kpbench.spec("cheetah-learned-kp").detector
-    assert env.task_spec.detector == provider.weights_sha256(own_detector) != shipped_sha
+def test_own_weights_change_the_spec_and_the_observation(make_env, own_detector):
+    env = make_env("cheetah-learned-kp", weights=str(own_detector))
+    shipped_sha = kpbench.spec("cheetah-learned-kp").weights_sha256
+    assert env.task_spec.weights_sha256 == weights.weights_sha256(own_detector) != shipped_sha
     assert env.task_spec.id == "cheetah-learned-kp-v2"
     shipped = make_env("cheetah-learned-kp")
     a, _ = env.reset(seed=0)
@@ -91,22 +109,39 @@ def test_own_detector_changes_the_spec_and_the_observation(make_env, own_detecto
     assert not np.allclose(a[:20], b[:20]) and np.allclose(a[20:], b[20:])
 
 
-def test_a_detector_for_a_task_without_one_is_refused(own_detector):
+def test_the_old_detector_argument_still_works_with_a_deprecation_warning(make_env, own_detector):
+    with pytest.warns(DeprecationWarning, match="pass weights="):
+        env = make_env("cheetah-learned-kp", detector=str(own_detector))
+    assert env.task_spec.weights_sha256 == weights.weights_sha256(own_detector)
+    assert env.task_spec.detector == env.task_spec.weights_sha256  # the spec's old attribute name
+    with pytest.raises(kpbench.errors.UnknownArgumentError, match="pass weights= only"):
+        kpbench.make("cheetah-learned-kp", detector=str(own_detector), weights=str(own_detector))
+
+
+def test_weights_for_a_task_without_a_detector_are_refused(own_detector):
     with pytest.raises(ValueError, match="only tasks whose observation comes from a detector"):
-        kpbench.make("walker-joints", detector=str(own_detector))
+        kpbench.make("walker-joints", weights=str(own_detector))
+
+
+def test_weights_for_other_frames_are_refused(tmp_path):
+    weights.save(KeypointDetector(DetectorConfig(keypoints=10, frame_size=64)), tmp_path)
+    with pytest.raises(weights.WeightsError, match=r"reads \(64, 64, 3\) frames, cheetah-learned-kp-v2 renders"):
+        kpbench.make("cheetah-learned-kp", weights=str(tmp_path))
 
 
 def test_weights_that_differ_from_the_pin_are_refused(monkeypatch, tmp_path):
-    shutil.copytree(provider.SHIPPED / "walker-black", tmp_path / "walker-black")
-    path = tmp_path / "walker-black" / provider.WEIGHTS_FILE
+    shutil.copytree(_shipped("walker-learned-kp"), tmp_path / "walker-black-v2")
+    shutil.copy(weights.MANIFEST, tmp_path / weights.MANIFEST.name)
+    path = tmp_path / "walker-black-v2" / weights.WEIGHTS
     data = bytearray(path.read_bytes())
     data[-1] ^= 1  # one flipped bit in the last weight
     path.write_bytes(bytes(data))
-    monkeypatch.setattr(provider, "SHIPPED", tmp_path)
+    monkeypatch.setattr(weights, "SHIPPED", tmp_path)
+    monkeypatch.setattr(weights, "MANIFEST", tmp_path / weights.MANIFEST.name)
     with pytest.raises(weights.WeightsError, match=r"are not the .* that walker-learned-kp-v2 pins"):
         kpbench.make("walker-learned-kp")
     with pytest.raises(kpbench.errors.KpbenchError, match="no detector weights"):
-        kpbench.make("walker-learned-kp", detector=str(tmp_path / "nowhere"))
+        kpbench.make("walker-learned-kp", weights=str(tmp_path / "nowhere"))
 
 
 def test_async_vector_env_batches_detection_and_matches_single_envs(make_env):
@@ -134,7 +169,7 @@ def test_include_confidence_appends_the_k_confidences(make_env):
     plain_observation, _ = plain.reset(seed=3)
     assert observation.shape == (39,) and env.observation_space.contains(observation)
     np.testing.assert_allclose(observation[:29], plain_observation, atol=1e-6)
-    detector, _ = weights.load(provider.shipped_detector("cheetah", "black"))
+    detector, _ = weights.load(_shipped("cheetah-learned-kp"))
     with torch.no_grad():
         _, confidence = detector(torch.from_numpy(env.render()[None]))
     np.testing.assert_allclose(observation[29:], confidence.numpy().ravel(), atol=1e-6)
@@ -143,9 +178,9 @@ def test_include_confidence_appends_the_k_confidences(make_env):
 
 
 def test_onnx_inference_equals_the_torch_detector_on_batches():
-    from kpbench.detector.inference import OnnxDetector
+    from kpbench.observations.onnx_detector import OnnxDetector
 
-    detector, _ = weights.load(provider.shipped_detector("walker", "black"))
+    detector, _ = weights.load(_shipped("walker-learned-kp"))
     frames = np.random.default_rng(0).integers(0, 256, (5, 128, 128, 3), dtype=np.uint8)
     keypoints, confidence = OnnxDetector(detector)(frames)
     with torch.no_grad():
@@ -170,7 +205,7 @@ def test_textured_keypoints_follow_the_robot_not_the_background(domain, make_env
     from kpbench.detector import evaluate
     from kpbench.detector.pictures import to_pixels
 
-    detector, _ = weights.load(provider.shipped_detector(domain, "textured"))
+    detector, _ = weights.load(_shipped(f"{domain}-learned-kp-textured"))
     plan = datasets.Plan(f"{domain}-joints", 3, ("pose",), seed=11, episode_steps=2, shards=1)
     poses = datasets.load(datasets.collect(plan, tmp_path / "poses.h5", progress=False), "all", "numpy").batch(
         np.arange(3)

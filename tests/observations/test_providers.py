@@ -1,10 +1,13 @@
+import os
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
-from gymnasium import spaces
 
 import kpbench
-from kpbench import observations, registry
-from kpbench.observations import ObservationProvider, StepView
+from kpbench import observations
 
 from conftest import random_actions
 
@@ -80,27 +83,64 @@ def test_true_2d_keypoints_land_on_the_robot(domain, make_env):
     assert np.mean(on_robot) >= 0.9, f"only {np.mean(on_robot):.1%} of keypoints fall on the robot"
 
 
-class _Heights(ObservationProvider):
+PLUGIN = """
+import numpy as np
+from gymnasium import spaces
+
+from kpbench.observations import ObservationProvider
+
+
+class Heights(ObservationProvider):
     name = "test-heights"
 
-    def make_space(self) -> spaces.Box:
-        return spaces.Box(-np.inf, np.inf, (self.robot.num_keypoints,), np.float32)
+    @classmethod
+    def space_for(cls, task, sizes):
+        return spaces.Box(-np.inf, np.inf, (sizes.keypoints,), np.float32)
 
-    def observe(self, view: StepView) -> np.ndarray:
+    def observe(self, view):
         return view.keypoints_camera[:, 1].astype(np.float32)
+"""
+
+USE_PLUGIN = """
+import numpy as np
+import kpbench
+
+env = kpbench.make("walker-test-heights-textured")
+observation, info = env.reset(seed=0)
+np.testing.assert_allclose(observation, info["keypoints_3d"][:, 1])
+assert kpbench.observation_shape("cheetah-test-heights") == (9,)
+assert "walker-test-heights-v0" in kpbench.list_tasks()
+print("plug-in ok")
+"""
 
 
-def test_a_new_provider_is_one_registration():
-    observations.register_provider(_Heights)
-    registry.rebuild()
-    try:
-        env = kpbench.make("walker-test-heights-textured")
-        observation, info = env.reset(seed=0)
-        np.testing.assert_allclose(observation, info["keypoints_3d"][:, 1])
-        env.close()
-        with pytest.raises(ValueError, match="registered already"):
-            observations.register_provider(_Heights)
-    finally:
-        del observations.PROVIDERS[_Heights.name]
-        registry.rebuild()
+def _install_plugin(folder: Path, entry: str) -> dict:
+    """A distribution on sys.path whose metadata declares one kpbench.observations entry point."""
+    (folder / "kpbench_test_plugin.py").write_text(PLUGIN)
+    info = folder / "kpbench_test_plugin-0.1.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: kpbench-test-plugin\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text(f"[{observations.ENTRY_POINT_GROUP}]\n{entry}\n")
+    return {**os.environ, "PYTHONPATH": os.pathsep.join([str(folder), os.environ.get("PYTHONPATH", "")])}
+
+
+def test_a_plugin_provider_is_one_entry_point(tmp_path):
+    environment = _install_plugin(tmp_path, "heights = kpbench_test_plugin:Heights")
+    run = subprocess.run([sys.executable, "-c", USE_PLUGIN], env=environment, capture_output=True, text=True)
+    assert run.returncode == 0 and "plug-in ok" in run.stdout, run.stderr[-2000:]
     assert not any("test-heights" in task_id for task_id in kpbench.list_tasks())
+
+
+def test_a_broken_plugin_is_skipped_with_a_warning(tmp_path):
+    environment = _install_plugin(tmp_path, "broken = kpbench_test_plugin:NoSuchClass")
+    code = "import kpbench; print(len(kpbench.list_tasks()))"
+    run = subprocess.run([sys.executable, "-c", code], env=environment, capture_output=True, text=True)
+    assert run.returncode == 0 and run.stdout.split()[-1] == str(len(kpbench.list_tasks())), run.stderr[-2000:]
+    assert "failed to load" in run.stderr
+
+
+def test_the_built_in_providers_are_one_static_tuple():
+    assert tuple(observations.PROVIDERS)[:4] == ("joints", "true-kp", "pixels", "learned-kp")
+    assert tuple(observations.PROVIDERS.values())[:4] == observations.BUILT_IN
+    with pytest.raises(TypeError):
+        observations.PROVIDERS["other"] = observations.Joints  # read-only: no registration at run time

@@ -1,6 +1,7 @@
 """The unsupervised keypoint detector (after Jakab et al. 2018, as in the study's section 5.1).
 
 encoder: frame (B, 3, 128, 128) -> K heatmaps (B, K, 16, 16) (lean) or (B, K, 32, 32) (vgg)
+    (128 = ``DetectorConfig.frame_size``, the shipped detectors' frames)
 spatial softmax: each heatmap -> a distribution over its cells; keypoint k = its expected (x, y),
     in [-1, 1] image coordinates; confidence k = the mass within one cell of its peak
 Gaussian maps: each keypoint redrawn as exp(-|p - u_k|^2 / 2 sigma^2) on a 32x32 grid
@@ -29,17 +30,25 @@ ARCHS = ("lean", "vgg")
 
 @dataclasses.dataclass(frozen=True)
 class DetectorConfig:
+    """The architecture of a keypoint detector: everything its weights file needs to be read."""
+
     keypoints: int = 10
     arch: str = "lean"
     conditional: bool = False
     sigma: float = 0.12  # Gaussian width, in [-1, 1] image units (about 8 pixels at 128x128)
     decoder_channels: int = 32
+    frame_size: int = 128  # the square RGB frames it reads: the tasks' render width and height
 
     def __post_init__(self) -> None:
         if self.arch not in ARCHS:
             raise ValueError(f"arch {self.arch!r} is not one of {ARCHS}")
-        if self.keypoints < 1 or self.sigma <= 0:
-            raise ValueError("keypoints must be >= 1 and sigma > 0")
+        if self.keypoints < 1 or self.sigma <= 0 or self.frame_size < 32:
+            raise ValueError("keypoints must be >= 1, sigma > 0 and frame_size >= 32")
+
+    @property
+    def frame_shape(self) -> tuple[int, int, int]:
+        """(height, width, 3): the uint8 frames the detector reads."""
+        return (self.frame_size, self.frame_size, 3)
 
 
 def _conv(c_in: int, c_out: int, kernel: int = 3, stride: int = 1, dilation: int = 1) -> list[nn.Module]:
@@ -112,12 +121,13 @@ class KeypointDetector(nn.Module):
 
     @staticmethod
     def prepare(frames: torch.Tensor) -> torch.Tensor:
-        """uint8 (B, 128, 128, 3) -> float (B, 3, 128, 128) in [0, 1]; floats pass through."""
+        """uint8 (B, H, W, 3) -> float (B, 3, H, W) in [0, 1]; floats pass through."""
         if frames.dtype == torch.uint8:
             frames = frames.permute(0, 3, 1, 2).float() / 255
         return frames
 
     def forward(self, frames: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Keypoints (B, K, 2) in [-1, 1] and confidences (B, K) of ``frames``."""
         keypoints, confidence, _ = self.locate(frames)
         return keypoints, confidence
 
@@ -131,6 +141,7 @@ class KeypointDetector(nn.Module):
         return nn.functional.adaptive_avg_pool2d(KeypointDetector.prepare(frames), RECONSTRUCTION)
 
     def reconstruct(self, frames: torch.Tensor, appearance_frames: torch.Tensor | None = None) -> torch.Tensor:
+        """The decoder's 64x64 frames redrawn from the keypoints it finds in ``frames``."""
         keypoints, _ = self(frames)
         return self.decode(keypoints, appearance_frames)
 

@@ -13,23 +13,23 @@ import warnings
 
 import numpy as np
 
-from kpbench.detector.model import KeypointDetector
-
-FRAME_SHAPE = (128, 128, 3)
+from kpbench.observations.network import KeypointDetector
 
 
 class OnnxDetector:
     """``detector(frames)`` -> keypoints (B, K, 2) in [-1, 1] and confidence (B, K), as float32
-    numpy arrays, for uint8 frames (B, 128, 128, 3). One intra-op thread: vector envs run one
-    detector per core already, and a second thread only slows batch-1 inference."""
+    numpy arrays, for uint8 frames (B, H, W, 3) of the detector's ``config.frame_shape``. One
+    intra-op thread: vector envs run one detector per core already, and a second thread only slows
+    batch-1 inference."""
 
     def __init__(self, detector: KeypointDetector, threads: int = 1) -> None:
         import onnxruntime
         import torch
 
         self.config = detector.config
+        self.frame_shape = detector.config.frame_shape
         graph = io.BytesIO()
-        example = torch.zeros((1, *FRAME_SHAPE), dtype=torch.uint8)
+        example = torch.zeros((1, *self.frame_shape), dtype=torch.uint8)
         with warnings.catch_warnings():  # the TorchScript exporter announces its own deprecation
             warnings.simplefilter("ignore")
             torch.onnx.export(
@@ -48,7 +48,9 @@ class OnnxDetector:
         self.session = onnxruntime.InferenceSession(graph.getvalue(), options, providers=["CPUExecutionProvider"])
 
     def __call__(self, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        if frames.dtype != np.uint8 or frames.shape[1:] != FRAME_SHAPE:
-            raise ValueError(f"expected uint8 frames (B, 128, 128, 3), got {frames.dtype} {frames.shape}")
+        """Keypoints (B, K, 2) and confidences (B, K) of uint8 ``frames`` (B, H, W, 3)."""
+        if frames.dtype != np.uint8 or frames.shape[1:] != self.frame_shape:
+            expected = ", ".join(map(str, self.frame_shape))
+            raise ValueError(f"expected uint8 frames (B, {expected}), got {frames.dtype} {frames.shape}")
         keypoints, confidence = self.session.run(None, {"frames": np.ascontiguousarray(frames)})
         return keypoints, confidence

@@ -1,7 +1,7 @@
 import pytest
 import torch
 
-from kpbench.detector.model import DetectorConfig, KeypointDetector, gaussian_maps, spatial_softmax
+from kpbench.observations.network import DetectorConfig, KeypointDetector, gaussian_maps, spatial_softmax
 
 
 def test_spatial_softmax_expectation_on_a_hand_made_heatmap():

@@ -3,8 +3,8 @@ import pickle
 import pytest
 import torch
 
-from kpbench.detector import weights
-from kpbench.detector.model import DetectorConfig, KeypointDetector
+from kpbench.observations import weights
+from kpbench.observations.network import DetectorConfig, KeypointDetector
 
 
 def test_round_trip_gives_identical_outputs(tmp_path):

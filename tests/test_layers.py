@@ -1,0 +1,80 @@
+"""Data flows one way: every kpbench module imports only from its own unit or from units on a
+lower floor (README, "How the code is laid out"). An import that reaches up fails here."""
+
+import ast
+from pathlib import Path
+
+import kpbench
+import kpbench.tasks
+
+# unit -> floor. A unit is a top-level module of kpbench or one of its packages.
+FLOORS = {
+    "errors": 0,
+    "version": 0,
+    "spec": 0,
+    "domain": 0,
+    "camera": 0,
+    "fileio": 0,
+    "timing": 0,
+    "software": 1,
+    "glbackend": 1,
+    "tasks": 1,
+    "media": 1,
+    "rendering": 2,
+    "backgrounds": 3,
+    "robot": 3,
+    "observations": 4,
+    "registry": 5,
+    "env": 6,
+    "vector": 7,
+    "datasets": 8,
+    "rl": 8,
+    "detector": 9,
+    "scoring": 9,
+    "bench": 10,
+    "cli": 11,
+    "env_cli": 10,
+}
+
+
+def _unit(module: str) -> str:
+    return module.split(".")[1] if module.startswith("kpbench.") else ""
+
+
+def _modules():
+    root = Path(kpbench.__file__).parent
+    for path in sorted(root.rglob("*.py")):
+        if "shipped" not in path.parts and path != root / "__init__.py":
+            yield ".".join(("kpbench", *path.relative_to(root).with_suffix("").parts)).removesuffix(".__init__"), path
+    for path in sorted(Path(kpbench.tasks.__file__).parent.glob("*.py")):
+        yield f"kpbench.tasks.{path.stem}".removesuffix(".__init__"), path
+
+
+def _imports(path: Path) -> set[str]:
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            found |= {alias.name for alias in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.module == "kpbench":
+            found |= {f"kpbench.{alias.name}" for alias in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            found.add(node.module)
+    return {name for name in found if name.startswith("kpbench.") or name == "kpbench"}
+
+
+def test_every_unit_has_a_floor():
+    units = {_unit(module) for module, _ in _modules()}
+    assert units <= set(FLOORS), sorted(units - set(FLOORS))
+
+
+def test_no_import_reaches_up():
+    upward = []
+    for module, path in _modules():
+        unit = _unit(module)
+        for name in _imports(path):
+            target = _unit(name)
+            if name == "kpbench" and FLOORS[unit] < FLOORS["bench"]:
+                upward.append(f"{module} imports the kpbench package (everything); import the module it needs")
+            elif target in FLOORS and target != unit and FLOORS[target] >= FLOORS[unit]:
+                upward.append(f"{module} (floor {FLOORS[unit]}) imports {name} (floor {FLOORS[target]})")
+    assert not upward, "\n".join(upward)
