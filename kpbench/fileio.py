@@ -1,14 +1,17 @@
-"""The one helper for files that must appear whole or not at all, and for the temporaries that a
-killed writer leaves behind."""
+"""kpbench's file I/O: files that must appear whole or not at all (and the temporaries a killed
+writer leaves behind), JSON written that way, file digests, portable paths, torch state."""
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
+import json
 import os
 import re
 import tempfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 
 def _prefix(final: Path) -> str:
@@ -40,6 +43,25 @@ def atomic_path(final: str | os.PathLike, verify: Callable[[Path], None] | None 
         os.replace(temporary, final)
     finally:
         temporary.unlink(missing_ok=True)
+
+
+def write_json_atomic(
+    path: str | os.PathLike, data: Any, *, indent: int | None = 2, sort_keys: bool = False, end: str = ""
+) -> Path:
+    """Writes ``json.dumps(data, indent=indent, sort_keys=sort_keys) + end`` to ``path`` through
+    ``atomic_path``; returns the final path."""
+    with atomic_path(path) as temporary:
+        temporary.write_text(json.dumps(data, indent=indent, sort_keys=sort_keys) + end)
+    return Path(path)
+
+
+def file_sha256(path: str | os.PathLike, chunk: int = 1 << 20) -> str:
+    """The hex sha256 of a file's bytes, read ``chunk`` bytes at a time (datasets are gigabytes)."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        while block := handle.read(chunk):
+            digest.update(block)
+    return digest.hexdigest()
 
 
 def _alive(pid: int) -> bool:

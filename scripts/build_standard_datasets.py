@@ -16,6 +16,7 @@ from pathlib import Path
 
 from kpbench import datasets
 from kpbench.datasets import catalogue
+from kpbench.fileio import write_json_atomic
 
 # v0, the mix: half random-action rollouts from dm_control's random initial states (the dynamics a
 # learning agent starts from: flailing, falling, lying), half random poses within the joint
@@ -127,7 +128,7 @@ def main() -> None:
         entries[name] = entry
         print(f"{name}: {entry['size'] / 1e6:.1f} MB, sha256 {entry['sha256']}")
     ordered = [entries[name] for name in STANDARD if name in entries]
-    catalogue.CATALOGUE.write_text(json.dumps({"datasets": ordered}, indent=2) + "\n")
+    write_json_atomic(catalogue.CATALOGUE, {"datasets": ordered}, end="\n")
     print(f"wrote {catalogue.CATALOGUE}")
 
 

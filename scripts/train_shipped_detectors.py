@@ -15,7 +15,6 @@ the textured ones are distilled from them. The script prints the sha256 pins for
 from __future__ import annotations
 
 import argparse
-import json
 import shutil
 import subprocess
 import sys
@@ -106,7 +105,7 @@ def write_card(name: str) -> None:
     from kpbench import datasets, software
     from kpbench.datasets.reader import KeypointFrames
     from kpbench.detector import evaluate, weights
-    from kpbench.fileio import atomic_path
+    from kpbench.fileio import write_json_atomic
 
     folder = SHIPPED / name
     detector, card = weights.load(folder)
@@ -122,8 +121,7 @@ def write_card(name: str) -> None:
     card["quality"] = report.pop("test")
     card["quality_by_split"] = report
     card["software"] = software.versions()  # what the quality above was computed with
-    with atomic_path(folder / "detector.json") as temporary:
-        temporary.write_text(json.dumps(card, indent=2))
+    write_json_atomic(folder / "detector.json", card)
     print(f"{name}:\n{evaluate.table({'test': card['quality'], **report}, names)}")
 
 

@@ -3,7 +3,6 @@ minibatch reading (numpy and a 2-worker DataLoader), and the size of a black dat
 
 from __future__ import annotations
 
-import json
 import tempfile
 import time
 from pathlib import Path
@@ -11,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from kpbench.datasets import Plan, collect, load
-from kpbench.fileio import atomic_path
+from kpbench.fileio import write_json_atomic
 
 TASK = "walker-joints"
 BATCH = 256
@@ -73,7 +72,6 @@ def main(frames: int = 10000, json_path: str | None = None) -> list[tuple[str, f
     for name, value, unit in rows:
         print(f"{name:52} {value:10.1f}  {unit}")
     if json_path:
-        with atomic_path(json_path) as temporary:
-            temporary.write_text(json.dumps([{"measure": n, "value": v, "unit": u} for n, v, u in rows], indent=2))
+        write_json_atomic(json_path, [{"measure": n, "value": v, "unit": u} for n, v, u in rows])
         print(f"wrote {json_path}")
     return rows

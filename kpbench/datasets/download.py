@@ -8,7 +8,6 @@ whatever is there, so a truncated download later opens as a corrupt HDF5.
 
 from __future__ import annotations
 
-import hashlib
 import http.client
 import os
 import time
@@ -20,6 +19,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from kpbench.datasets.schema import DatasetError
+from kpbench.fileio import file_sha256
 
 RETRIES = 3
 BACKOFF_SECONDS = 0.5
@@ -37,14 +37,6 @@ class _Restart(Exception):
 
 def _partial(final: Path) -> Path:
     return final.with_name(final.name + ".part")
-
-
-def _sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        while block := handle.read(1 << 20):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def _transfer(url: str, partial: Path, size: int, bar: tqdm) -> None:
@@ -101,7 +93,7 @@ def fetch(urls: list[str], final: str | os.PathLike, sha256: str, size: int, pro
                     have = partial.stat().st_size
                     if have < size:
                         raise ConnectionError(f"transfer ended at byte {have} of {size}")  # resume next try
-                    if have != size or _sha256(partial) != sha256:
+                    if have != size or file_sha256(partial) != sha256:
                         partial.unlink()
                         raise ChecksumError(f"{url}: sha256 or size mismatch (expected {sha256[:12]}…, {size} bytes)")
                     os.replace(partial, final)

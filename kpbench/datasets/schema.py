@@ -29,6 +29,7 @@ import h5py
 import numpy as np
 
 from kpbench.errors import KpbenchError
+from kpbench.fileio import file_sha256 as file_sha256  # callers read it from here too
 
 SCHEMA_VERSION = 1
 FRAME_COMPRESSION = ("gzip", 1)  # level 1: 5% larger than level 4 here, and 1.6x faster to write
@@ -175,11 +176,3 @@ def verify_state(file: h5py.File, path: str | Path) -> None:
         raise DatasetError(f"{path}: unreadable data ({error})") from None
     if state_digest(arrays) != file.attrs["state_sha256"]:
         raise DatasetError(f"{path}: state digest mismatch: the file is corrupted; collect or download it again")
-
-
-def file_sha256(path: str | Path, chunk: int = 1 << 20) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        while block := handle.read(chunk):
-            digest.update(block)
-    return digest.hexdigest()

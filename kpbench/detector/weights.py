@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 import os
 from pathlib import Path
@@ -13,7 +12,7 @@ from safetensors.torch import load_file, save_file
 
 from kpbench.detector.model import DetectorConfig, KeypointDetector
 from kpbench.errors import KpbenchError
-from kpbench.fileio import atomic_path, load_torch_state
+from kpbench.fileio import atomic_path, file_sha256, load_torch_state, write_json_atomic
 
 WEIGHTS, CONFIG = "detector.safetensors", "detector.json"
 
@@ -28,10 +27,9 @@ def save(detector: KeypointDetector, directory: str | os.PathLike, card: dict[st
     state = {name: tensor.detach().contiguous() for name, tensor in detector.state_dict().items()}
     with atomic_path(directory / WEIGHTS) as temporary:
         save_file(state, str(temporary))
-        digest = hashlib.sha256(temporary.read_bytes()).hexdigest()
+        digest = file_sha256(temporary)
     meta = {"config": dataclasses.asdict(detector.config), "sha256": digest, **(card or {})}
-    with atomic_path(directory / CONFIG) as temporary:
-        temporary.write_text(json.dumps(meta, indent=2))
+    write_json_atomic(directory / CONFIG, meta)
     return directory / WEIGHTS
 
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 
 from kpbench.errors import KpbenchError
 
@@ -43,14 +42,13 @@ def _train(args: argparse.Namespace) -> None:
 
 
 def _evaluate(args: argparse.Namespace) -> None:
-    from kpbench.fileio import atomic_path
+    from kpbench.fileio import write_json_atomic
     from kpbench.rl.evaluate import evaluate_onnx
 
     report = evaluate_onnx(args.task_id, args.policy, args.episodes, args.seed, args.vectorization)
     print(f"{report['task']['id']}: return {report['mean']:.1f} +- {report['std']:.1f} over {args.episodes} episodes")
     if args.json:
-        with atomic_path(args.json) as temporary:
-            temporary.write_text(json.dumps(report, indent=2))
+        write_json_atomic(args.json, report)
         print(f"wrote {args.json}")
 
 

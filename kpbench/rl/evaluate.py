@@ -4,15 +4,13 @@ returns. ``kpbench evaluate`` runs an ONNX policy this way and writes JSON."""
 
 from __future__ import annotations
 
-import hashlib
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from kpbench import registry, software
-from kpbench.fileio import portable_path
+from kpbench.fileio import file_sha256, portable_path
 from kpbench.vector import make_vec
 
 # Seeds of the evaluations made during training: far above any training env's seed (a training
@@ -62,7 +60,7 @@ def evaluate_onnx(
     return {
         "task": task.describe(),
         "policy": portable_path(policy_path),
-        "policy_sha256": hashlib.sha256(Path(policy_path).read_bytes()).hexdigest(),
+        "policy_sha256": file_sha256(policy_path),
         "trained_on": policy.metadata.get("task", {}).get("id"),
         "seed": seed,
         "episodes": episodes,

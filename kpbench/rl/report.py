@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from kpbench.fileio import atomic_path
+from kpbench.fileio import atomic_path, write_json_atomic
 
 # The study's Table 2 (Gym's reward scale, 5M steps, 5 seeds) and CleanRL's PPO on dm_control at
 # 1M steps (3 seeds): references, not comparable numbers - the study's scale is not 0-1000.
@@ -40,8 +40,7 @@ def collect(runs: str | os.PathLike, baselines: str | os.PathLike) -> list[Path]
         with atomic_path(baselines / "policies" / f"{name}.onnx") as temporary:
             shutil.copyfile(result_path.parent / result["policy"], temporary)
         result = {**result, "policy": f"../policies/{name}.onnx"}
-        with atomic_path(baselines / "results" / f"{name}.json") as temporary:
-            temporary.write_text(json.dumps(result, indent=2))
+        write_json_atomic(baselines / "results" / f"{name}.json", result)
         copied.append(baselines / "results" / f"{name}.json")
     return copied
 

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import contextlib
 import csv
-import hashlib
 import json
 import math
 import os
@@ -34,7 +33,7 @@ from tqdm import tqdm
 
 from kpbench import bench, software
 from kpbench.errors import KpbenchError
-from kpbench.fileio import atomic_path, load_torch_state
+from kpbench.fileio import atomic_path, file_sha256, load_torch_state, write_json_atomic
 from kpbench.rl import config as configs
 from kpbench.rl.evaluate import EVALUATION_SEED, MAX_TRAINING_SEED, TRAINING_SEED_STRIDE, run_episodes, summary
 from kpbench.rl.policy import export_onnx
@@ -78,11 +77,6 @@ class TimedUpdate:
         return timed
 
 
-def _write_json(path: Path, data: dict) -> None:
-    with atomic_path(path) as temporary:
-        temporary.write_text(json.dumps(data, indent=2))
-
-
 def _actor_policy(actor):
     def act(observations: np.ndarray) -> np.ndarray:
         with torch.inference_mode():
@@ -115,7 +109,7 @@ def train(
     per_update = configs.steps_per_update(config)
     iterations = math.ceil(steps / per_update)
     every = max(1, round(config["evaluation"]["every_steps"] / per_update))
-    _write_json(out / CONFIG, {**config, "steps": steps, "seed": seed, "iterations": iterations})
+    write_json_atomic(out / CONFIG, {**config, "steps": steps, "seed": seed, "iterations": iterations})
 
     torch.manual_seed(seed)
     np.random.seed(seed)
@@ -196,7 +190,7 @@ def train(
         "final": state["evaluations"][-1],
         "evaluations": state["evaluations"],
         "policy": POLICY,
-        "policy_sha256": hashlib.sha256(policy_path.read_bytes()).hexdigest(),
+        "policy_sha256": file_sha256(policy_path),
         "timing": {
             "seconds": round(seconds, 3),
             "env_steps_per_second": round(trained_steps / seconds, 1) if trained_steps else None,
@@ -208,7 +202,7 @@ def train(
         "software": software.versions(),
         "machine": bench.machine(),
     }
-    _write_json(out / RESULT, result)
+    write_json_atomic(out / RESULT, result)
     return result
 
 

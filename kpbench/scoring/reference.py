@@ -15,7 +15,7 @@ from pathlib import Path
 
 from kpbench import registry, software
 from kpbench.errors import KpbenchError
-from kpbench.fileio import atomic_path
+from kpbench.fileio import write_json_atomic
 from kpbench.scoring.schema import MIN_SEEDS, SCHEMA_VERSION
 
 METHOD = "PPO (rsl-rl, the study's Table 1)"
@@ -79,6 +79,5 @@ def submission(results: str | os.PathLike, out: str | os.PathLike, budget: int |
         "software": common_software([r for task_id in entries for r in runs[task_id]]),
         "results": entries,
     }
-    with atomic_path(out) as temporary:
-        temporary.write_text(json.dumps(data, indent=2) + "\n")
+    write_json_atomic(out, data, end="\n")
     return data

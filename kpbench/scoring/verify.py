@@ -17,7 +17,7 @@ import json
 from pathlib import Path
 
 from kpbench.errors import KpbenchError
-from kpbench.fileio import atomic_path
+from kpbench.fileio import write_json_atomic
 from kpbench.scoring.board import Submission
 
 VERIFY_SEED = 2_000_000_000
@@ -100,8 +100,7 @@ def verify(submissions: list[Submission], out: Path, episodes: int = 10, log=pri
         # an edited file's old marks can never apply again: drop them
         cache = {sha: entry for sha, entry in cache.items() if entry["file"] != submission.path.name}
         cache[submission.sha256] = {"file": submission.path.name, "results": record}
-    with atomic_path(out / VERIFICATION_FILE) as temporary:
-        temporary.write_text(json.dumps(cache, indent=2, sort_keys=True))
+    write_json_atomic(out / VERIFICATION_FILE, cache, sort_keys=True)
     return cache
 
 
