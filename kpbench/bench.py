@@ -4,32 +4,33 @@ dm_control loops measured in the same run."""
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
-import platform
 import subprocess
 import sys
-import time
-from collections.abc import Callable, Iterable
+from collections.abc import Iterable
 
 import numpy as np
+from gymnasium.vector import VectorEnv
 from tqdm import tqdm
 
-from kpbench import glbackend, software
+from kpbench import glbackend, timing
 from kpbench.backgrounds import BACKGROUNDS
-from kpbench.env import make
-from kpbench.fileio import atomic_path
+from kpbench.env import KeypointEnv, make
 from kpbench.observations import PROVIDERS
 from kpbench.tasks import DOMAINS
+from kpbench.timing import REPEATS as REPEATS  # kpbench.cli reads these three here
+from kpbench.timing import cpu_times as cpu_times
+from kpbench.timing import steal_fraction as steal_fraction
 from kpbench.vector import make_vec
 
-REPEATS = 5  # each rate is the best of this many timings: the VM's neighbours come and go
 RAW = "dm_control"
 RAW_RENDER = "dm_control + physics.render"
 
 
 @dataclasses.dataclass
 class Row:
+    """One measured configuration: its rate and the rate over the raw loops of its domain."""
+
     domain: str
     config: str
     mode: str  # "single" or "async x2"
@@ -39,55 +40,23 @@ class Row:
     vs_single: float = float("nan")  # async rows: speed-up over the same config in one process
 
 
-def rates(loops: list[tuple[Callable[[int], None], int]], seconds: float, repeats: int = REPEATS) -> list[float]:
-    """Env steps per second of each ``(step, steps_per_call)`` loop: the best of ``repeats``
-    timings of ``seconds / repeats`` each, the loops taking turns so that all of them see the
-    same moments of a noisy machine."""
-    chunk = 10
-    done = [chunk] * len(loops)
-    for step, _ in loops:
-        for i in range(chunk):
-            step(i)
-    best = [0.0] * len(loops)
-    for _ in range(repeats):
-        for n, (step, steps_per_call) in enumerate(loops):
-            count, start = 0, time.perf_counter()
-            while (elapsed := time.perf_counter() - start) < seconds / repeats:
-                for i in range(chunk):
-                    step(done[n] + i)
-                count += chunk
-                done[n] += chunk
-            best[n] = max(best[n], count * steps_per_call / elapsed)
-    return best
-
-
-def steal_fraction(before: list[int], after: list[int]) -> float:
-    """Share of CPU time the hypervisor gave to other guests between two /proc/stat readings."""
-    total = sum(after) - sum(before)
-    return (after[7] - before[7]) / total if total > 0 else 0.0
-
-
-def cpu_times() -> list[int]:
-    try:
-        with open("/proc/stat") as stat:
-            return [int(x) for x in stat.readline().split()[1:]]
-    except (OSError, ValueError, IndexError):
-        return [0] * 10
-
-
 def _actions(num: int, envs: int | None = None) -> np.ndarray:
     shape = (num, 6) if envs is None else (num, envs, 6)
     return np.random.default_rng(0).uniform(-1, 1, shape).astype(np.float32)
 
 
 # The raw loops run in a fresh interpreter that never imports kpbench, with the caller's own
-# environment (minus what kpbench set for itself): dm_control exactly as a user gets it.
+# environment (minus what kpbench set for itself): dm_control exactly as a user gets it. The
+# timing loop is kpbench.timing's own, loaded from its file without the package.
 _RAW_LOOP = """
-import sys, time
+import importlib.util, sys
 import numpy as np
 from dm_control import suite
-domain, task, camera = sys.argv[1:4]
-seconds, render, repeats = float(sys.argv[4]), sys.argv[5] == "1", int(sys.argv[6])
+timing_file, domain, task, camera = sys.argv[1:5]
+seconds, render, repeats = float(sys.argv[5]), sys.argv[6] == "1", int(sys.argv[7])
+spec = importlib.util.spec_from_file_location("kpbench_timing", timing_file)
+timing = sys.modules[spec.name] = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(timing)
 env = suite.load(domain, task, task_kwargs={"random": 0})
 env.reset()
 actions = np.random.default_rng(0).uniform(-1, 1, (1000, 6)).astype(np.float32)
@@ -96,22 +65,13 @@ def step(i):
         env.reset()
     if render:
         env.physics.render(128, 128, camera_id=camera)
-for i in range(10):
-    step(i)
-best, done = 0.0, 10
-for _ in range(repeats):
-    count, start = 0, time.perf_counter()
-    while (elapsed := time.perf_counter() - start) < seconds / repeats:
-        for i in range(10):
-            step(done + i)
-        count += 10
-        done += 10
-    best = max(best, count / elapsed)
-print(best)
+print(timing.rates([(step, 1)], seconds, repeats)[0])
 """
 
 
 def raw_dm_control(domain: str, seconds: float, render: bool) -> float:
+    """Steps/s of dm_control's own env of ``domain`` (rendering each step's frame if ``render``),
+    measured in a fresh interpreter that never imports kpbench."""
     module = DOMAINS[domain]
     environment = {k: v for k, v in os.environ.items() if k not in glbackend.SET_BY_KPBENCH}
     result = subprocess.run(
@@ -119,6 +79,7 @@ def raw_dm_control(domain: str, seconds: float, render: bool) -> float:
             sys.executable,
             "-c",
             _RAW_LOOP,
+            timing.__file__,
             domain,
             module.SUITE_TASK,
             module.CAMERA,
@@ -136,7 +97,8 @@ def raw_dm_control(domain: str, seconds: float, render: bool) -> float:
     return float(result.stdout.strip().splitlines()[-1])
 
 
-def single_loop(task_id: str):
+def single_loop(task_id: str) -> tuple[KeypointEnv, timing.Loop]:
+    """A fresh env of ``task_id`` and a ``timing.rates`` loop stepping it with random actions."""
     env = make(task_id)
     env.reset(seed=0)
     actions = _actions(1000)
@@ -149,7 +111,8 @@ def single_loop(task_id: str):
     return env, (step, 1)
 
 
-def async_loop(task_id: str, num_envs: int = 2):
+def async_loop(task_id: str, num_envs: int = 2) -> tuple[VectorEnv, timing.Loop]:
+    """A fresh async vector env of ``num_envs`` envs and a ``timing.rates`` loop stepping it."""
     envs = make_vec(task_id, num_envs, "async")
     envs.reset(seed=0)
     actions = _actions(1000, num_envs)
@@ -163,8 +126,9 @@ def run(
     seconds: float = 2.0,
     vector: bool = True,
 ) -> list[Row]:
-    """Measures every configuration; the raw dm_control loops run before and after the rest
-    (the best of the two counts), and each config's single and async envs take turns."""
+    """A row per configuration and mode, after the raw dm_control rows of each domain. The raw
+    loops run before and after the rest (the best of the two counts), and each config's single
+    and async envs take turns."""
     domains, observations, backgrounds = list(domains), list(observations), list(backgrounds)
     configs = [(d, f"{o}-{b}") for d in domains for o in observations for b in backgrounds]
     progress = tqdm(total=4 * len(domains) + len(configs), desc="kpbench bench", unit="config")
@@ -181,7 +145,7 @@ def run(
     rows = []
     for domain, config in configs:
         made = [single_loop(f"{domain}-{config}")] + ([async_loop(f"{domain}-{config}")] if vector else [])
-        measured = rates([loop for _, loop in made], seconds)
+        measured = timing.rates([loop for _, loop in made], seconds)
         for (env, _), rate, mode in zip(made, measured, ("single", "async x2")):
             env.close()
             rows.append(Row(domain, config, mode, rate))
@@ -199,6 +163,7 @@ def run(
 
 
 def table(rows: list[Row]) -> str:
+    """The rows as a fixed-width text table."""
     lines = [
         f"{'domain':8} {'config':32} {'mode':9} {'steps/s':>9} {'vs raw':>7} {'vs raw+render':>13} {'vs single':>9}",
         "-" * 93,
@@ -211,20 +176,9 @@ def table(rows: list[Row]) -> str:
     return "\n".join(lines)
 
 
-def machine() -> dict:
-    """What a timing was measured on, for benchmark JSON files."""
-    return {"platform": platform.platform(), "cpus": os.cpu_count(), "python": platform.python_version()}
-
-
-def write_report(path: str, rows: list[dict], **settings) -> None:
-    """A benchmark's JSON file: the machine and software, the settings it ran with, then its rows."""
-    report = {"machine": machine(), "software": software.versions(), **settings, "rows": rows}
-    with atomic_path(path) as temporary:
-        temporary.write_text(json.dumps(report, indent=2))
-
-
 def write_json(rows: list[Row], path: str, seconds: float, steal: float) -> None:
-    write_report(
+    """Writes the rows of ``run`` as the bench's JSON report (``timing.write_report``)."""
+    timing.write_report(
         path,
         [dataclasses.asdict(r) for r in rows],
         seconds_per_config=seconds,

@@ -18,10 +18,10 @@ BATCH = 256
 
 def _env_rate(seconds: float = 2.0) -> float:
     """The async x2 pixels env that collection is bound by, on the same task."""
-    from kpbench import bench
+    from kpbench import bench, timing
 
     made = bench.async_loop("walker-pixels")
-    (rate,) = bench.rates([made[1]], seconds)
+    (rate,) = timing.rates([made[1]], seconds)
     made[0].close()
     return rate
 
@@ -48,6 +48,8 @@ def _loader_rate(path: Path, batches: int) -> float:
 
 
 def main(frames: int = 10000, json_path: str | None = None) -> list[tuple[str, float, str]]:
+    """Measures a ``frames``-frame collection and its reading, prints the table (and writes it to
+    ``json_path`` if given); returns its rows (measure, value, unit)."""
     rows = []
     with tempfile.TemporaryDirectory(prefix="kpbench-data-bench-") as directory:
         path = Path(directory) / "bench.h5"

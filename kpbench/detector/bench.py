@@ -4,13 +4,13 @@ learned-kp env steps/s beside the pixels env it is built on, measured in the sam
 from __future__ import annotations
 
 import dataclasses
-import time
+from collections.abc import Callable
 
 import numpy as np
 import torch
 from tqdm import tqdm
 
-from kpbench import bench
+from kpbench import bench, timing
 from kpbench.detector.inference import OnnxDetector
 from kpbench.detector.model import ARCHS, DetectorConfig, KeypointDetector
 
@@ -19,6 +19,8 @@ INFERENCE_BATCHES = (1, 8, 64)
 
 @dataclasses.dataclass
 class Row:
+    """One measure: a detector's frames/s or an env's steps/s."""
+
     measure: str
     config: str
     value: float
@@ -26,16 +28,10 @@ class Row:
     vs_pixels: float = float("nan")  # learned-kp rows: the rate over the pixels env's, same mode
 
 
-def _frames_per_second(work, frames_per_call: int, seconds: float) -> float:
-    work()  # warm-up: first calls allocate
-    best = 0.0
-    for _ in range(bench.REPEATS):
-        count, start = 0, time.perf_counter()
-        while (elapsed := time.perf_counter() - start) < seconds / bench.REPEATS:
-            work()
-            count += frames_per_call
-        best = max(best, count / elapsed)
-    return best
+def _frames_per_second(work: Callable[[], object], frames_per_call: int, seconds: float) -> float:
+    # One call at a time, warm-up included (first calls allocate): a training step takes long.
+    (rate,) = timing.rates([(lambda _: work(), frames_per_call)], seconds, chunk=1)
+    return rate
 
 
 def _arch_rows(arch: str, frames: torch.Tensor, seconds: float) -> list[Row]:
@@ -83,7 +79,7 @@ def env_rows(domains: list[str], seconds: float, num_envs: int) -> list[Row]:
             for observation in ("pixels", "learned-kp"):
                 task = f"{domain}-{observation}"
                 made.append(bench.single_loop(task) if envs == 1 else bench.async_loop(task, envs))
-            pixels, learned = bench.rates([loop for _, loop in made], seconds)
+            pixels, learned = timing.rates([loop for _, loop in made], seconds)
             for env, _ in made:
                 env.close()
             rows.append(Row("env", f"{domain}-pixels, {mode}", pixels, "steps/s"))
@@ -92,6 +88,7 @@ def env_rows(domains: list[str], seconds: float, num_envs: int) -> list[Row]:
 
 
 def run(domains: list[str], seconds: float, num_envs: int = 8) -> list[Row]:
+    """The detector rows, then the env rows of ``domains``."""
     with tqdm(total=2, desc="detector bench", unit="part") as progress:
         rows = detector_rows(seconds)
         progress.update()
@@ -101,6 +98,7 @@ def run(domains: list[str], seconds: float, num_envs: int = 8) -> list[Row]:
 
 
 def table(rows: list[Row]) -> str:
+    """The rows as a fixed-width text table."""
     lines = [f"{'measure':10} {'config':40} {'value':>10} {'unit':9} {'vs pixels':>9}", "-" * 82]
     for r in rows:
         ratio = f" {r.vs_pixels:9.2f}" if np.isfinite(r.vs_pixels) else ""
@@ -109,10 +107,11 @@ def table(rows: list[Row]) -> str:
 
 
 def write_json(rows: list[Row], path: str, seconds: float) -> None:
-    bench.write_report(
+    """Writes the rows of ``run`` as the bench's JSON report (``timing.write_report``)."""
+    timing.write_report(
         path,
         [dataclasses.asdict(r) for r in rows],
         torch_threads=torch.get_num_threads(),
         seconds_per_config=seconds,
-        repeats=bench.REPEATS,
+        repeats=timing.REPEATS,
     )

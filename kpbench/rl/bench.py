@@ -15,7 +15,7 @@ from collections.abc import Iterator
 
 from tqdm import tqdm
 
-from kpbench import bench
+from kpbench import timing
 from kpbench.rl import config as configs
 
 # "busy": another process spins on one core throughout, as a user's second job would.
@@ -24,6 +24,8 @@ LOADS = ("idle", "busy")
 
 @dataclasses.dataclass
 class Row:
+    """One case: training and env-only steps/s, and the seconds per update spent in each part."""
+
     task: str
     vectorization: str
     num_envs: int
@@ -99,11 +101,13 @@ def measure(task_id: str, iterations: int, update_threads: int, load_name: str =
 
 
 def run(tasks: list[str], iterations: int, threads: list[int], loads: list[str]) -> list[Row]:
+    """A row per task, load and update thread count (``measure``)."""
     cases = [(task, name, t) for task in tasks for name in loads for t in threads]
     return [measure(task, iterations, t, name) for task, name, t in tqdm(cases, desc="train-bench", unit="case")]
 
 
 def table(rows: list[Row]) -> str:
+    """The rows as a fixed-width text table, with a line that explains the columns."""
     header = (
         f"{'task':24} {'envs':>10} {'load':>12} {'threads':>7} {'train steps/s':>13} {'rollout s':>9} "
         f"{'update s':>8} {'env only':>9} {'ratio':>6}"
@@ -123,7 +127,8 @@ def table(rows: list[Row]) -> str:
 
 
 def write_json(rows: list[Row], path: str, iterations: int) -> None:
-    bench.write_report(
+    """Writes the rows of ``run`` as the bench's JSON report (``timing.write_report``)."""
+    timing.write_report(
         path,
         [{**dataclasses.asdict(r), "vs_env_only": r.vs_env_only} for r in rows],
         iterations=iterations,

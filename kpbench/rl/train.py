@@ -31,7 +31,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from kpbench import bench, software
+from kpbench import software, timing
 from kpbench.errors import KpbenchError
 from kpbench.fileio import atomic_path, file_sha256, load_torch_state, write_json_atomic
 from kpbench.rl import config as configs
@@ -200,7 +200,7 @@ def train(
         "config": config,
         "kpbench": __version__,
         "software": software.versions(),
-        "machine": bench.machine(),
+        "machine": timing.machine(),
     }
     write_json_atomic(out / RESULT, result)
     return result
