@@ -61,7 +61,7 @@ def measure(task_id: str, iterations: int, update_threads: int, load_name: str =
     import torch
     from rsl_rl.runners import OnPolicyRunner
 
-    from kpbench.rl.train import TimedUpdate
+    from kpbench.rl.timed_update import TimedUpdate
     from kpbench.rl.vecenv import RslRlVecEnv
 
     config = configs.override(configs.resolve(task_id), {"threads": {"update": update_threads}})

@@ -37,44 +37,13 @@ from kpbench.fileio import atomic_path, file_sha256, load_torch_state, write_jso
 from kpbench.rl import config as configs
 from kpbench.rl.evaluate import EVALUATION_SEED, MAX_TRAINING_SEED, TRAINING_SEED_STRIDE, run_episodes, summary
 from kpbench.rl.policy import export_onnx
+from kpbench.rl.timed_update import TimedUpdate
 from kpbench.rl.vecenv import OBSERVATION_GROUP, RslRlVecEnv
 from kpbench.vector import make_vec
 from kpbench.version import __version__
 
 RESULT, POLICY, CHECKPOINT, CONFIG = "result.json", "policy.onnx", "checkpoint.pt", "config.json"
 RESULT_SCHEMA = 1
-
-
-class TimedUpdate:
-    """Wraps PPO's ``update``: adds up the seconds spent in it, and gives it ``update_threads``
-    torch threads while the rollout runs on ``rollout_threads`` (the config's ``threads``).
-    ``restore`` gives the caller back the thread count it had."""
-
-    def __init__(self, method, update_threads: int, rollout_threads: int) -> None:
-        self.method, self.seconds = method, 0.0
-        self.update_threads, self.rollout_threads = update_threads, rollout_threads
-        self.caller_threads = torch.get_num_threads()
-        torch.set_num_threads(rollout_threads)
-
-    def restore(self) -> None:
-        torch.set_num_threads(self.caller_threads)
-
-    def __call__(self, *args, **kwargs):
-        start = time.perf_counter()
-        torch.set_num_threads(self.update_threads)
-        try:
-            return self.method(*args, **kwargs)
-        finally:
-            torch.set_num_threads(self.rollout_threads)
-            self.seconds += time.perf_counter() - start
-
-    @classmethod
-    def around(cls, runner, config: dict[str, Any]) -> TimedUpdate:
-        """Wraps ``runner``'s PPO update with the thread counts of ``config``."""
-        threads = config["threads"]
-        timed = cls(runner.alg.update, int(threads["update"]), int(threads["rollout"]))
-        runner.alg.update = timed
-        return timed
 
 
 def _actor_policy(actor):

@@ -13,7 +13,7 @@ from kpbench.errors import KpbenchError
 from kpbench.fileio import load_torch_state
 from kpbench.rl import config
 from kpbench.rl.policy import OnnxPolicy, exportable_actor
-from kpbench.rl.train import TimedUpdate, train
+from kpbench.rl.train import train
 
 from .conftest import TINY
 
@@ -49,17 +49,6 @@ class _Actor6:  # rsl-rl-lib 5.5.2 and 6.x
 
 def test_the_export_takes_either_as_onnx_signature():
     assert exportable_actor(_Actor5()) == ("5.x", False) and exportable_actor(_Actor6()) == "6.x"
-
-
-def test_the_update_runs_on_the_configured_threads_and_the_caller_gets_its_own_back():
-    seen = []
-    before = torch.get_num_threads()
-    timed = TimedUpdate(lambda: seen.append(torch.get_num_threads()), update_threads=2, rollout_threads=1)
-    assert torch.get_num_threads() == 1  # the rollout's
-    timed()
-    assert seen == [2] and torch.get_num_threads() == 1 and timed.seconds > 0
-    timed.restore()
-    assert torch.get_num_threads() == before
 
 
 def test_the_onnx_policy_acts_as_the_torch_actor_does(tiny_run):
