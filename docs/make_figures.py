@@ -90,14 +90,15 @@ def videos() -> None:
     """Per robot, docs/{domain}-heldout-keypoints.mp4: one episode of the held-out-texture policy
     split (a reference policy not trained on, acting deterministically) with the textured
     detector's keypoints drawn on it."""
-    from kpbench.detector import evaluate, pictures, provider, weights
+    from kpbench.camera import normalized_to_pixels
+    from kpbench.detector import evaluate, provider, weights
 
     for domain in ("cheetah", "walker"):
         detector, _ = weights.load(provider.shipped_detector(domain, "textured-heldout"))
         split = evaluate.Split.load(datasets.get(f"{domain}-textured-heldout-policy-8k-v1", generate=True), "all")
         frames = split.frames[split.episode == split.episode[0]][:VIDEO_FRAMES]
         keypoints, confidence = evaluate.detect(detector, frames)
-        pixels = pictures.to_pixels(keypoints)
+        pixels = normalized_to_pixels(keypoints, frames.shape[2])
         tiles = [media.overlay_keypoints(f, k, SCALE, c) for f, k, c in zip(frames, pixels, confidence)]
         out = Path(__file__).with_name(f"{domain}-heldout-keypoints.mp4")
         media.save_mp4(out, tiles, fps=30)

@@ -2,7 +2,8 @@
 
 Conventions follow ``dm_control.mujoco.engine.Camera.matrix``: pixel x grows to the right, pixel y
 grows downwards, both measured in the (width, height) frame that the renderer produces. Camera
-frame: x right, y up, and the camera looks along -z.
+frame: x right, y up, and the camera looks along -z. Detectors give points in [-1, 1] across the
+frame instead (``normalized_to_pixels``).
 """
 
 from __future__ import annotations
@@ -39,3 +40,9 @@ def matrix(cam_pos: np.ndarray, cam_xmat: np.ndarray, fovy_degrees: float, width
     rotation = cam_xmat.reshape(3, 3).T
     extrinsic = np.concatenate([rotation, (-rotation @ cam_pos)[:, None]], axis=1)
     return intrinsic(fovy_degrees, width, height) @ extrinsic
+
+
+def normalized_to_pixels(points: np.ndarray, width: int) -> np.ndarray:
+    """Points in [-1, 1] (-1 and 1 the centres of the first and last pixel) -> pixel coordinates
+    of a ``width``-wide square frame, in the points' own dtype."""
+    return (points + 1) / 2 * (width - 1)

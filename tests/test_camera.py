@@ -26,3 +26,12 @@ def test_camera_frame_looks_down_negative_z():
     np.testing.assert_allclose(pixels[0], [63.5, 63.5])
     assert pixels[1, 0] > 63.5  # right in the camera frame is right in the image
     assert pixels[2, 1] < 63.5  # up in the camera frame is up in the image (smaller row)
+
+
+def test_normalized_points_map_to_pixel_centres_in_their_own_dtype():
+    points = np.array([[-1.0, 1.0], [0.0, 0.5]], dtype=np.float32)
+    pixels = camera.normalized_to_pixels(points, 128)
+    assert pixels.dtype == np.float32
+    np.testing.assert_array_equal(pixels, np.array([[0.0, 127.0], [63.5, 95.25]], dtype=np.float32))
+    many = np.random.default_rng(0).uniform(-1, 1, (50, 8, 2)).astype(np.float32)
+    assert camera.normalized_to_pixels(many, 64).tobytes() == ((many + 1) / 2 * 63).tobytes()  # the same operations

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from kpbench.camera import normalized_to_pixels
 from kpbench.datasets.reader import KeypointFrames
 from kpbench.detector.model import DetectorConfig, KeypointDetector
 
@@ -88,7 +89,7 @@ def jitter(keypoints: np.ndarray, split: Split, width: int) -> dict[str, float]:
     """Mean frame-to-frame motion of the learned keypoints (pixels) over consecutive frames of the
     same rollout, when the robot is still (lowest quarter of true motion) and when it moves (top
     quarter), beside the true keypoints' motion in the same frames."""
-    pixels = (keypoints + 1) / 2 * (width - 1)
+    pixels = normalized_to_pixels(keypoints, width)
     follows = split.temporal[1:] & (split.episode[1:] == split.episode[:-1]) & (split.step[1:] == split.step[:-1] + 1)
     learned = np.linalg.norm(np.diff(pixels, axis=0), axis=-1).mean(axis=-1)[follows]
     true = np.linalg.norm(np.diff(split.true, axis=0), axis=-1).mean(axis=-1)[follows]
@@ -110,7 +111,7 @@ def coverage(keypoints: np.ndarray, true: np.ndarray, width: int) -> np.ndarray:
     """Per true keypoint, the median over frames of its distance to the nearest learned keypoint,
     % of width: whether a learned keypoint sits on the foot, not only whether a linear map can
     read the foot's position from all of them."""
-    pixels = (keypoints + 1) / 2 * (width - 1)
+    pixels = normalized_to_pixels(keypoints, width)
     distance = np.linalg.norm(true[:, :, None, :] - pixels[:, None, :, :], axis=-1)  # (N, J, K)
     return np.median(distance.min(axis=-1), axis=0) / width * 100
 

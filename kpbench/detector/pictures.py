@@ -8,19 +8,15 @@ import numpy as np
 import torch
 
 from kpbench import media
+from kpbench.camera import normalized_to_pixels
 from kpbench.detector import evaluate
 from kpbench.detector.model import KeypointDetector
-
-
-def to_pixels(keypoints: np.ndarray, width: int = 128) -> np.ndarray:
-    """[-1, 1] keypoints -> pixel coordinates of a ``width``-wide frame."""
-    return (keypoints + 1) / 2 * (width - 1)
 
 
 def overlay_grid(detector: KeypointDetector, frames: np.ndarray, columns: int = 4) -> np.ndarray:
     """Frames with their learned keypoints (colour = index, size = confidence)."""
     keypoints, confidence = evaluate.detect(detector, frames)
-    pixels = to_pixels(keypoints, frames.shape[2])
+    pixels = normalized_to_pixels(keypoints, frames.shape[2])
     return media.grid([media.overlay_keypoints(f, p, 2, c) for f, p, c in zip(frames, pixels, confidence)], columns)
 
 
@@ -55,5 +51,5 @@ def episode_video(
     env.close()
     frames = np.stack(frames)
     keypoints, confidence = evaluate.detect(detector, frames)
-    pixels = to_pixels(keypoints, frames.shape[2])
+    pixels = normalized_to_pixels(keypoints, frames.shape[2])
     media.save_mp4(out, [media.overlay_keypoints(f, p, scale, c) for f, p, c in zip(frames, pixels, confidence)], fps)

@@ -167,8 +167,8 @@ SAME_OVER_OTHER = 1 / 3
 @pytest.mark.parametrize("domain", ["cheetah", "walker"])
 def test_textured_keypoints_follow_the_robot_not_the_background(domain, make_env, tmp_path):
     from kpbench import datasets
+    from kpbench.camera import normalized_to_pixels
     from kpbench.detector import evaluate
-    from kpbench.detector.pictures import to_pixels
 
     detector, _ = weights.load(provider.shipped_detector(domain, "textured"))
     plan = datasets.Plan(f"{domain}-joints", 3, ("pose",), seed=11, episode_steps=2, shards=1)
@@ -180,7 +180,8 @@ def test_textured_keypoints_follow_the_robot_not_the_background(domain, make_env
     env.reset(seed=0)
     textures = (0, 57, 99)
     frames = [env.restore(state, f"train-{t:03d}").copy() for state in states for t in textures]
-    keypoints = to_pixels(evaluate.detect(detector, np.stack(frames))[0]).reshape(len(states), len(textures), -1, 2)
+    learned = evaluate.detect(detector, np.stack(frames))[0]
+    keypoints = normalized_to_pixels(learned, 128).reshape(len(states), len(textures), -1, 2)
 
     def distance(a, b):
         return np.linalg.norm(a - b, axis=-1).mean()
