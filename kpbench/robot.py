@@ -53,10 +53,10 @@ class Robot:
         self.fovy = float(model.cam_fovy[self.camera_id])
         self.width, self.height = width, height
         self.nv = model.nv
-        self._qpos_index = np.array([model.jnt_qposadr[model.joint(name).id] for name in domain.JOINT_POSITIONS])
+        qpos_index = np.array([model.jnt_qposadr[model.joint(name).id] for name in domain.JOINT_POSITIONS])
         # Where the joints observation (positions, then every velocity) sits inside state().
         self.velocity_slice = slice(model.nq, model.nq + model.nv)
-        self.joint_state_index = np.concatenate([self._qpos_index, np.arange(model.nq, model.nq + model.nv)])
+        self.joint_state_index = np.concatenate([qpos_index, np.arange(model.nq, model.nq + model.nv)])
         self._sites = np.array([model.site(SITE_PREFIX + name).id for name in self.keypoint_names])
         self._intrinsic = camera.intrinsic(self.fovy, width, height)
         self._intrinsic_t = self._intrinsic.T.copy()
@@ -76,14 +76,8 @@ class Robot:
 
     @property
     def num_keypoints(self) -> int:
+        """K, the number of declared keypoints."""
         return len(self.keypoint_names)
-
-    def joint_positions(self) -> np.ndarray:
-        return self._qpos[self._qpos_index]
-
-    def keypoints_world(self) -> np.ndarray:
-        """(K, 3) keypoints in the world frame."""
-        return self._site_xpos[self._sites] if self._keypoint_xpos is None else self._keypoint_xpos.copy()
 
     def keypoints_camera(self) -> np.ndarray:
         """(K, 3) keypoints in the tracking camera's frame (bounded however far the robot runs)."""
@@ -99,4 +93,5 @@ class Robot:
         return np.concatenate((self._qpos, self.qvel, self._act))
 
     def camera_matrix(self) -> np.ndarray:
+        """The 3x4 world -> homogeneous-pixel projection of the tracking camera now (``camera.matrix``)."""
         return camera.matrix(self._cam_xpos, self._cam_xmat, self.fovy, self.width, self.height)

@@ -2,6 +2,7 @@ import numpy as np
 from dm_control.mujoco import engine
 
 from kpbench import camera
+from kpbench.robot import SITE_PREFIX
 
 
 def test_matrix_and_projection_match_dm_control(make_env):
@@ -14,7 +15,7 @@ def test_matrix_and_projection_match_dm_control(make_env):
     expected = engine.Camera(physics, 128, 128, camera_id).matrix
     np.testing.assert_allclose(env.robot.camera_matrix(), expected, rtol=1e-9, atol=1e-9)
 
-    world = env.robot.keypoints_world()
+    world = physics.named.data.site_xpos[[SITE_PREFIX + name for name in env.robot.keypoint_names]]
     homogeneous = np.c_[world, np.ones(len(world))] @ expected.T
     pixels = homogeneous[:, :2] / homogeneous[:, 2:]
     np.testing.assert_allclose(env.robot.project(env.robot.keypoints_camera()), pixels, atol=1e-3)

@@ -140,7 +140,7 @@ def test_policy_source_drives_the_robot_with_noise(tmp_path):
     session = onnxruntime.InferenceSession(str(policy), providers=["CPUExecutionProvider"])
     env.reset(seed=0)
     env.restore(np.concatenate([batch["qpos"][0], batch["qvel"][0]]))
-    observation = np.concatenate([env.robot.joint_positions(), env.robot.qvel]).astype(np.float32)
+    observation = env.robot.state()[env.robot.joint_state_index].astype(np.float32)  # joints
     expected = session.run(None, {"obs": observation[None]})[0][0]
     np.testing.assert_allclose(batch["actions"][0], expected, atol=1e-5)
     assert frames.info()["sources"] == [f"policy:{policy}"]
@@ -162,7 +162,7 @@ def test_a_policy_source_may_carry_its_own_noise(tmp_path):
     for source in (0, 1):  # the first frame of each source's episode: the policy's action plus its noise
         row = int(np.flatnonzero(batch["source"] == source)[0])
         env.restore(np.concatenate([batch["qpos"][row], batch["qvel"][row]]))
-        observation = np.concatenate([env.robot.joint_positions(), env.robot.qvel]).astype(np.float32)
+        observation = env.robot.state()[env.robot.joint_state_index].astype(np.float32)  # joints
         gaps.append(np.abs(batch["actions"][row] - session.run(None, {"obs": observation[None]})[0][0]).max())
     assert gaps[0] < 1e-5 < 0.05 < gaps[1] and frames.info()["sources"] == list(sources)
 
