@@ -26,6 +26,7 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from kpbench import errors, registry
+from kpbench.actions import check_action
 from kpbench.env import make
 
 VECTORIZATIONS = ("sync", "async")
@@ -301,14 +302,7 @@ class ProcessVectorEnv(gym.vector.VectorEnv):
         return observations, infos
 
     def step(self, actions):
-        actions = np.asarray(actions)
-        if actions.shape != self.action_space.shape or actions.dtype.kind not in "fiu":
-            raise errors.InvalidActionError(
-                f"{self.task_spec.id}: actions have shape {actions.shape}, expected {self.action_space.shape}"
-            )
-        if not np.isfinite(actions).all():
-            raise errors.InvalidActionError(f"{self.task_spec.id}: actions contain NaN or infinite values")
-        self._buffers.arrays["actions"][:] = actions
+        self._buffers.arrays["actions"][:] = check_action(actions, self.action_space.shape, self.task_spec.id)
         self._textures[:] = self._run("step")
         return self._outputs()
 

@@ -103,6 +103,8 @@ def test_async_refuses_bad_actions_and_reports_worker_errors(vector):
         envs.step(np.full((2, 6), np.nan))
     with pytest.raises(InvalidActionError, match="shape"):
         envs.step(np.zeros((3, 6)))
+    with pytest.raises(InvalidActionError, match="not an array of numbers"):
+        envs.step(np.full((2, 6), "x"))
     with pytest.raises(ValueError, match="unknown reset option"):
         envs.reset(options={"nope": 1})
     observations, _ = envs.reset(seed=0)  # still usable after errors
