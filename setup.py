@@ -59,8 +59,17 @@ setup(
         "tomli>=2,<3; python_version < '3.11'",
     ],
     extras_require={
-        # Ray is in the test extra too: the sweep test starts a real local Ray instance.
-        "test": ["pytest>=8,<10", "pytest-timeout>=2.2,<3", "ruff>=0.5,<0.18", "ray>=2.9,<3"],
+        # Ray is in the test extra too: the sweep test starts a real local Ray instance. rliable is
+        # what kpbench.scoring.metrics is tested against; its bootstrap (arch 7.x) does not import
+        # with pandas 3.
+        "test": [
+            "pytest>=8,<10",
+            "pytest-timeout>=2.2,<3",
+            "ruff>=0.5,<0.18",
+            "ray>=2.9,<3",
+            "rliable>=1.2,<2",
+            "pandas>=1.4,<3",
+        ],
         "ray": ["ray>=2.9,<3"],
     },
     entry_points={"console_scripts": ["kpbench=kpbench.cli:main"]},

@@ -5,7 +5,8 @@ Scores of one method in one track are a list of arrays, one per task, one entry 
 seed (tasks may have different numbers of seeds). IQM, the optimality gap and the probability of
 improvement work on all runs; mean and median on the per-task means (median over tasks, as in
 rliable). A bootstrap replicate resamples the runs of each task with replacement, independently
-per task (stratified), so every replicate keeps every task.
+per task (stratified), so every replicate keeps every task. tests/scoring/test_metrics.py checks
+all of it against rliable itself.
 """
 
 from __future__ import annotations

@@ -42,3 +42,90 @@ def test_aggregate_is_deterministic_and_gives_every_metric():
     scores = [np.array([10.0, 50, 90]), np.array([20.0, 30, 40])]
     first, second = metrics.aggregate(scores, reps=200), metrics.aggregate(scores, reps=200)
     assert first == second and set(first) == {"IQM", "mean", "median", "optimality gap"}
+
+
+# --- against rliable itself (Agarwal et al. 2021), on the same (runs x tasks) score matrices ---
+
+# Point estimates: equal up to float rounding. The two sum in other orders (scipy's trim_mean
+# partitions where kpbench sorts; numpy's mean over a matrix axis adds row by row), so they may
+# differ in the last bit or two: 1e-12 on a 0-100 scale is far below any printed digit.
+POINT_TOLERANCE = 1e-12
+# Intervals: the same percentiles of the same bootstrap distribution, drawn from two random
+# streams. With REPS replicates on each side, the share of rliable's replicates below kpbench's
+# bound has a standard deviation of about sqrt(2 * 0.025 * 0.975 / REPS) = 0.003 (0.3 percentile
+# points); kpbench's bound must lie within 1.25 points (4 standard deviations) of rliable's
+# 2.5th (97.5th) percentile. Ties make the distribution lumpy, which a window in percentiles
+# (not in score) allows for.
+REPS = 5000
+WINDOW = 1.25
+MATRICES = {  # (runs, tasks): few seeds, as on the board; one of whole tens, so full of ties
+    "5x4": np.random.default_rng(1).uniform(0, 110, (5, 4)),
+    "3x2": np.random.default_rng(2).uniform(20, 90, (3, 2)),
+    "10x3, ties": np.round(np.random.default_rng(3).uniform(0, 120, (10, 3)), -1),
+}
+
+
+@pytest.fixture
+def seeded_numpy():
+    """rliable draws its replicates from numpy's global generator."""
+    state = np.random.get_state()
+    np.random.seed(0)
+    yield
+    np.random.set_state(state)
+
+
+def _tasks(matrix: np.ndarray) -> list[np.ndarray]:
+    return [matrix[:, task] for task in range(matrix.shape[1])]
+
+
+def _rliable_aggregates(matrix: np.ndarray) -> np.ndarray:
+    from rliable import metrics as rliable
+
+    return np.array(
+        [
+            rliable.aggregate_iqm(matrix),
+            rliable.aggregate_mean(matrix),
+            rliable.aggregate_median(matrix),
+            rliable.aggregate_optimality_gap(matrix, gamma=metrics.OPTIMAL_SCORE),
+        ]
+    )
+
+
+def _assert_within_window(kpbench_interval, rliable_replicates: np.ndarray) -> None:
+    _, low, high = kpbench_interval
+    for bound, percentile in ((low, 2.5), (high, 97.5)):
+        lowest, highest = np.percentile(rliable_replicates, [percentile - WINDOW, percentile + WINDOW])
+        assert lowest - POINT_TOLERANCE <= bound <= highest + POINT_TOLERANCE, (bound, percentile, lowest, highest)
+
+
+@pytest.mark.parametrize("shape", list(MATRICES))
+def test_aggregates_and_their_intervals_match_rliable(shape, seeded_numpy):
+    from rliable import library
+
+    matrix = MATRICES[shape]
+    expected = _rliable_aggregates(matrix)
+    replicates = library.StratifiedBootstrap(matrix).apply(_rliable_aggregates, REPS)  # (REPS, 4)
+    ours = metrics.aggregate(_tasks(matrix), reps=REPS)
+    assert list(ours) == ["IQM", "mean", "median", "optimality gap"]  # the order of _rliable_aggregates
+    for column, (name, interval) in enumerate(ours.items()):
+        assert interval[0] == pytest.approx(expected[column], rel=0, abs=POINT_TOLERANCE), name
+        _assert_within_window(interval, replicates[:, column])
+
+
+def test_probability_of_improvement_and_its_interval_match_rliable(seeded_numpy):
+    from rliable import library
+    from rliable import metrics as rliable
+
+    x, y = MATRICES["10x3, ties"], np.round(np.random.default_rng(4).uniform(0, 120, (6, 3)), -1)
+    assert metrics.probability_of_improvement(_tasks(x), _tasks(y)) == pytest.approx(
+        rliable.probability_of_improvement(x, y), rel=0, abs=POINT_TOLERANCE
+    )
+    for same in (x, MATRICES["5x4"]):  # rliable's special case: identical runs give exactly 0.5
+        assert metrics.probability_of_improvement(_tasks(same), _tasks(same)) == pytest.approx(
+            rliable.probability_of_improvement(same, same), rel=0, abs=POINT_TOLERANCE
+        )
+    replicates = library.StratifiedIndependentBootstrap(x, y).apply(
+        lambda a, b: np.array([rliable.probability_of_improvement(a, b)]), REPS
+    )
+    interval = metrics.bootstrap_interval(metrics.probability_of_improvement, _tasks(x), _tasks(y), reps=REPS)
+    _assert_within_window(interval, replicates[:, 0])
