@@ -32,6 +32,8 @@ def run(
     from kpbench.scoring import verify as verification
     from kpbench.scoring.metrics import BOOTSTRAP_REPS
 
+    if reps is not None and reps <= 0:
+        raise KpbenchError(f"--reps must be positive, got {reps}")
     out_dir, folder = Path(out), Path(submissions) if submissions else SUBMISSIONS
     paths = [Path(f) for f in files] or sorted(folder.glob("*.json"))
     if not paths:
@@ -42,7 +44,7 @@ def run(
             print(f"rejected: {problem}", file=sys.stderr)
     marks = verification.load_marks([folder.parent, out_dir])
     cache = verification.verify(accepted, out_dir, episodes, marks=marks) if verify else marks
-    scored = board.score(accepted, verification.statuses(cache), reps=reps or BOOTSTRAP_REPS)
+    scored = board.score(accepted, verification.statuses(cache), reps=BOOTSTRAP_REPS if reps is None else reps)
     warnings = board.simulator_warnings(accepted)
     for warning in warnings:
         print(f"warning: {warning}", file=sys.stderr)
@@ -53,7 +55,7 @@ def run(
 
 
 def _score(args: argparse.Namespace) -> None:
-    run(args.files, args.out, args.verify, args.episodes, submissions=args.submissions)
+    run(args.files, args.out, args.verify, args.episodes, args.reps, args.submissions)
 
 
 def _reference(args: argparse.Namespace) -> None:
@@ -80,6 +82,12 @@ def add_commands(commands) -> None:
     p.add_argument("--out", default="leaderboard", help="where to write the board (default leaderboard)")
     p.add_argument("--verify", action="store_true", help="re-run submitted ONNX policies on held-out seeds")
     p.add_argument("--episodes", type=int, default=10, help="episodes per policy when verifying (default 10)")
+    p.add_argument(
+        "--reps",
+        type=int,
+        metavar="N",
+        help="bootstrap replicates per interval (default 50,000, rliable's; fewer only for a quick look)",
+    )
     p.set_defaults(run=_score)
     p = commands.add_parser(
         "reference-submission",

@@ -16,7 +16,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 Scores = Sequence[np.ndarray]  # one array of per-seed scores per task
-BOOTSTRAP_REPS = 2000
+BOOTSTRAP_REPS = 50_000  # rliable's default (get_interval_estimates); tests pass fewer
 CONFIDENCE = 0.95
 OPTIMAL_SCORE = 100.0  # normalized: a return of 1000
 

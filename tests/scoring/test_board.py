@@ -46,7 +46,7 @@ def test_a_broken_submission_is_listed_and_never_stops_the_others(write, tmp_pat
     write("good.json", submission("Good"))
     write("broken.json", "{not json")
     write("invalid.json", submission("Invalid", {"walker-joints-v0": [1.0, 2.0]}))
-    assert main(["score", "--submissions", str(tmp_path / "submissions"), "--out", str(tmp_path)]) == 2
+    assert main(["score", "--reps", "200", "--submissions", str(tmp_path / "submissions"), "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "rejected: broken.json: not readable JSON" in err
     assert "rejected: invalid.json: results.walker-joints-v0.seeds: 2 seed(s)" in err
@@ -58,9 +58,9 @@ def test_a_broken_submission_is_listed_and_never_stops_the_others(write, tmp_pat
 def test_the_same_submissions_give_byte_identical_outputs(write, tmp_path):
     write("a.json", submission("A", reference=True))
     write("b.json", submission("B", {"cheetah-true-kp-v0": [100.0, 200, 300, 400, 500]}))
-    assert main(["score", "--submissions", str(tmp_path / "submissions"), "--out", str(tmp_path)]) == 0
+    assert main(["score", "--reps", "200", "--submissions", str(tmp_path / "submissions"), "--out", str(tmp_path)]) == 0
     first = _digests(tmp_path)
-    assert main(["score", "--submissions", str(tmp_path / "submissions"), "--out", str(tmp_path)]) == 0
+    assert main(["score", "--reps", "200", "--submissions", str(tmp_path / "submissions"), "--out", str(tmp_path)]) == 0
     assert _digests(tmp_path) == first
     names = {str(p) for p in first}
     assert {
@@ -89,7 +89,12 @@ def test_each_entry_shows_its_simulator_and_a_different_one_is_warned_about(writ
     write("same.json", submission("Same", software={**reference, "torch": "2.14.0"}))
     write("older.json", submission("Older", software={**reference, "mujoco": "3.3.0"}))
     write("silent.json", submission("Silent"))
-    assert main(["score", "--submissions", str(tmp_path / "submissions"), "--out", str(tmp_path / "board")]) == 0
+    assert (
+        main(
+            ["score", "--reps", "200", "--submissions", str(tmp_path / "submissions"), "--out", str(tmp_path / "board")]
+        )
+        == 0
+    )
     err = capsys.readouterr().err
     assert "warning: older.json (Older): mujoco 3.3.0 (reference 4.0.1);" in err
     assert "warning: silent.json (Silent): mujoco not stated (reference 4.0.1), dm_control not stated" in err
@@ -111,6 +116,24 @@ def test_a_board_written_elsewhere_reads_the_leaderboard_s_submissions_and_keeps
     monkeypatch.chdir(tmp_path.parent)
     monkeypatch.setattr(scoring_cli, "SUBMISSIONS", Path(tmp_path.name, "submissions"))
     elsewhere = tmp_path.parent / "preview"
-    assert main(["score", "--out", str(elsewhere)]) == 0  # a new folder, no submissions of its own
+    assert main(["score", "--reps", "200", "--out", str(elsewhere)]) == 0  # a new folder, no submissions of its own
     assert "| 1 | PPO |" in (elsewhere / "README.md").read_text()
     assert "| ✓ |" in (elsewhere / "README.md").read_text()
+
+
+def test_score_uses_rliable_s_replicates_unless_told_and_refuses_a_non_positive_count(
+    write, tmp_path, capsys, monkeypatch
+):
+    write("a.json", submission("A", reference=True))
+    asked, real = [], board.score
+
+    def recording(*args, **kwargs):  # scores with few replicates whatever was asked, to stay quick
+        asked.append(kwargs["reps"])
+        return real(*args, **{**kwargs, "reps": 20})
+
+    monkeypatch.setattr(board, "score", recording)
+    arguments = ["score", "--submissions", str(tmp_path / "submissions"), "--out", str(tmp_path)]
+    assert main(arguments) == 0 and main([*arguments, "--reps", "30"]) == 0
+    assert asked == [metrics.BOOTSTRAP_REPS, 30]
+    assert main([*arguments, "--reps", "0"]) == 2 and "--reps must be positive, got 0" in capsys.readouterr().err
+    assert asked == [metrics.BOOTSTRAP_REPS, 30]

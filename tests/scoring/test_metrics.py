@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from kpbench.scoring import metrics
+from kpbench.scoring import board, metrics
 
 
 def test_point_estimates_against_direct_computation():
@@ -129,3 +129,14 @@ def test_probability_of_improvement_and_its_interval_match_rliable(seeded_numpy)
     )
     interval = metrics.bootstrap_interval(metrics.probability_of_improvement, _tasks(x), _tasks(y), reps=REPS)
     _assert_within_window(interval, replicates[:, 0])
+
+
+def test_published_boards_use_rliable_s_default_number_of_replicates():
+    import inspect
+
+    from rliable import library
+
+    default = inspect.signature(library.get_interval_estimates).parameters["reps"].default
+    assert metrics.BOOTSTRAP_REPS == default == 50_000
+    for function in (metrics.aggregate, metrics.bootstrap_interval, board.score):
+        assert inspect.signature(function).parameters["reps"].default == default, function.__name__

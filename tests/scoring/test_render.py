@@ -22,7 +22,7 @@ def _chromium(*args, timeout=120):
 def test_the_page_opens_in_headless_chromium_and_its_screenshot_shows_the_table(write, tmp_path):
     write("a.json", submission("Alpha", reference=True))
     write("b.json", submission("Beta", {"cheetah-joints-v0": [900.0, 910, 920], "walker-joints-v0": [1.0, 2, 3]}))
-    assert main(["score", "--submissions", str(tmp_path / "submissions"), "--out", str(tmp_path)]) == 0
+    assert main(["score", "--reps", "200", "--submissions", str(tmp_path / "submissions"), "--out", str(tmp_path)]) == 0
     page = (tmp_path / "index.html").resolve().as_uri()
     html = (tmp_path / "index.html").read_text()
     assert not re.search(r"""(src|href)\s*=\s*["']?(https?:|//)""", html) and "<link" not in html  # no external assets
