@@ -2,7 +2,8 @@
 
 Conventions follow ``dm_control.mujoco.engine.Camera.matrix``: pixel x grows to the right, pixel y
 grows downwards, both measured in the (width, height) frame that the renderer produces. Camera
-frame: x right, y up, and the camera looks along -z.
+frame: x right, y up, and the camera looks along -z. Detectors give points in [-1, 1] across the
+frame instead (``normalized_to_pixels``).
 """
 
 from __future__ import annotations
@@ -42,6 +43,6 @@ def matrix(cam_pos: np.ndarray, cam_xmat: np.ndarray, fovy_degrees: float, width
 
 
 def normalized_to_pixels(points: np.ndarray, width: int) -> np.ndarray:
-    """Points in [-1, 1] image units -> pixel coordinates of a ``width``-pixel frame (-1 is the
-    centre of the first pixel, 1 of the last)."""
+    """Points in [-1, 1] (-1 and 1 the centres of the first and last pixel) -> pixel coordinates
+    of a ``width``-wide square frame, in the points' own dtype."""
     return (points + 1) / 2 * (width - 1)

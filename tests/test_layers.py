@@ -9,31 +9,19 @@ import kpbench.tasks
 
 # unit -> floor. A unit is a top-level module of kpbench or one of its packages.
 FLOORS = {
-    "errors": 0,
-    "version": 0,
-    "spec": 0,
-    "domain": 0,
-    "camera": 0,
-    "fileio": 0,
-    "timing": 0,
-    "software": 1,
-    "glbackend": 1,
-    "tasks": 1,
-    "media": 1,
-    "rendering": 2,
-    "backgrounds": 3,
-    "robot": 3,
+    **dict.fromkeys(("errors", "version", "spec", "domain", "camera"), 0),
+    **dict.fromkeys(("fileio", "software", "actions", "glbackend", "tasks"), 1),
+    **dict.fromkeys(("timing", "media", "rendering"), 2),
+    **dict.fromkeys(("backgrounds", "robot"), 3),
     "observations": 4,
     "registry": 5,
     "env": 6,
     "vector": 7,
-    "datasets": 8,
-    "rl": 8,
-    "detector": 9,
-    "scoring": 9,
-    "bench": 10,
-    "cli": 11,
-    "env_cli": 10,
+    "loops": 8,  # the timed env loops of every bench
+    **dict.fromkeys(("datasets", "rl", "bench"), 9),  # consumers of envs
+    **dict.fromkeys(("detector", "scoring"), 10),  # detector training reads datasets; scoring runs policies
+    "env_cli": 11,
+    "cli": 12,  # assembles every package's commands
 }
 
 

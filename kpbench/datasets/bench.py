@@ -3,7 +3,6 @@ minibatch reading (numpy and a 2-worker DataLoader), and the size of a black dat
 
 from __future__ import annotations
 
-import json
 import tempfile
 import time
 from pathlib import Path
@@ -11,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from kpbench.datasets import Plan, collect, load
-from kpbench.fileio import atomic_path
+from kpbench.fileio import write_json_atomic
 
 TASK = "walker-joints"
 BATCH = 256
@@ -19,10 +18,10 @@ BATCH = 256
 
 def _env_rate(seconds: float = 2.0) -> float:
     """The async x2 pixels env that collection is bound by, on the same task."""
-    from kpbench import bench
+    from kpbench import loops, timing
 
-    made = bench.async_loop("walker-pixels")
-    (rate,) = bench.rates([made[1]], seconds)
+    made = loops.async_loop("walker-pixels")
+    (rate,) = timing.rates([made[1]], seconds)
     made[0].close()
     return rate
 
@@ -49,6 +48,8 @@ def _loader_rate(path: Path, batches: int) -> float:
 
 
 def main(frames: int = 10000, json_path: str | None = None) -> list[tuple[str, float, str]]:
+    """Measures a ``frames``-frame collection and its reading, prints the table (and writes it to
+    ``json_path`` if given); returns its rows (measure, value, unit)."""
     rows = []
     with tempfile.TemporaryDirectory(prefix="kpbench-data-bench-") as directory:
         path = Path(directory) / "bench.h5"
@@ -73,7 +74,6 @@ def main(frames: int = 10000, json_path: str | None = None) -> list[tuple[str, f
     for name, value, unit in rows:
         print(f"{name:52} {value:10.1f}  {unit}")
     if json_path:
-        with atomic_path(json_path) as temporary:
-            temporary.write_text(json.dumps([{"measure": n, "value": v, "unit": u} for n, v, u in rows], indent=2))
+        write_json_atomic(json_path, [{"measure": n, "value": v, "unit": u} for n, v, u in rows])
         print(f"wrote {json_path}")
     return rows

@@ -64,7 +64,7 @@ def add_to_manifest(folder: str | os.PathLike) -> str:
     if folder.resolve().parent != SHIPPED.resolve():
         raise WeightsError(f"{folder}: shipped weights live directly in {SHIPPED}")
     digest = weights_sha256(folder)
-    write_json_atomic(MANIFEST, {"format": 1, "weights": {**manifest(), digest: folder.name}})
+    write_json_atomic(MANIFEST, {"format": 1, "weights": {**manifest(), digest: folder.name}}, end="\n")
     return digest
 
 

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import contextlib
 import csv
-import hashlib
 import json
 import math
 import os
@@ -32,55 +31,19 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from kpbench import bench, software
+from kpbench import software, timing
 from kpbench.errors import KpbenchError
-from kpbench.fileio import atomic_path, load_torch_state
+from kpbench.fileio import atomic_path, file_sha256, load_torch_state, write_json_atomic
 from kpbench.rl import config as configs
 from kpbench.rl.evaluate import EVALUATION_SEED, MAX_TRAINING_SEED, TRAINING_SEED_STRIDE, run_episodes, summary
 from kpbench.rl.policy import export_onnx
+from kpbench.rl.timed_update import TimedUpdate
 from kpbench.rl.vecenv import OBSERVATION_GROUP, RslRlVecEnv
 from kpbench.vector import make_vec
 from kpbench.version import __version__
 
 RESULT, POLICY, CHECKPOINT, CONFIG = "result.json", "policy.onnx", "checkpoint.pt", "config.json"
 RESULT_SCHEMA = 1
-
-
-class TimedUpdate:
-    """Wraps PPO's ``update``: adds up the seconds spent in it, and gives it ``update_threads``
-    torch threads while the rollout runs on ``rollout_threads`` (the config's ``threads``).
-    ``restore`` gives the caller back the thread count it had."""
-
-    def __init__(self, method, update_threads: int, rollout_threads: int) -> None:
-        self.method, self.seconds = method, 0.0
-        self.update_threads, self.rollout_threads = update_threads, rollout_threads
-        self.caller_threads = torch.get_num_threads()
-        torch.set_num_threads(rollout_threads)
-
-    def restore(self) -> None:
-        torch.set_num_threads(self.caller_threads)
-
-    def __call__(self, *args, **kwargs):
-        start = time.perf_counter()
-        torch.set_num_threads(self.update_threads)
-        try:
-            return self.method(*args, **kwargs)
-        finally:
-            torch.set_num_threads(self.rollout_threads)
-            self.seconds += time.perf_counter() - start
-
-    @classmethod
-    def around(cls, runner, config: dict[str, Any]) -> TimedUpdate:
-        """Wraps ``runner``'s PPO update with the thread counts of ``config``."""
-        threads = config["threads"]
-        timed = cls(runner.alg.update, int(threads["update"]), int(threads["rollout"]))
-        runner.alg.update = timed
-        return timed
-
-
-def _write_json(path: Path, data: dict) -> None:
-    with atomic_path(path) as temporary:
-        temporary.write_text(json.dumps(data, indent=2))
 
 
 def _actor_policy(actor):
@@ -115,7 +78,7 @@ def train(
     per_update = configs.steps_per_update(config)
     iterations = math.ceil(steps / per_update)
     every = max(1, round(config["evaluation"]["every_steps"] / per_update))
-    _write_json(out / CONFIG, {**config, "steps": steps, "seed": seed, "iterations": iterations})
+    write_json_atomic(out / CONFIG, {**config, "steps": steps, "seed": seed, "iterations": iterations})
 
     torch.manual_seed(seed)
     np.random.seed(seed)
@@ -196,7 +159,7 @@ def train(
         "final": state["evaluations"][-1],
         "evaluations": state["evaluations"],
         "policy": POLICY,
-        "policy_sha256": hashlib.sha256(policy_path.read_bytes()).hexdigest(),
+        "policy_sha256": file_sha256(policy_path),
         "timing": {
             "seconds": round(seconds, 3),
             "env_steps_per_second": round(trained_steps / seconds, 1) if trained_steps else None,
@@ -206,9 +169,9 @@ def train(
         "config": config,
         "kpbench": __version__,
         "software": software.versions(),
-        "machine": bench.machine(),
+        "machine": timing.machine(),
     }
-    _write_json(out / RESULT, result)
+    write_json_atomic(out / RESULT, result)
     return result
 
 
