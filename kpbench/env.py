@@ -12,7 +12,8 @@ import numpy as np
 from gymnasium import spaces
 
 from kpbench import backgrounds, registry
-from kpbench.errors import InvalidActionError, UnknownArgumentError
+from kpbench.actions import check_action
+from kpbench.errors import UnknownArgumentError
 from kpbench.observations import PROVIDERS, StepView
 from kpbench.rendering import Renderer
 from kpbench.robot import Robot, model_xml, quiet_model_warnings
@@ -133,7 +134,7 @@ class KeypointEnv(gym.Env):
         """``step`` without the observation (see ``reset_view``)."""
         if self._steps is None or self._steps >= self._episode_steps:
             raise RuntimeError(f"{self.task_spec.id}: call reset() before step() (the episode is over or not begun)")
-        action = self._check_action(action)
+        action = check_action(action, self._action_shape, self.task_spec.id)
         self._task.before_step(action, self.physics)
         self.physics.step(self._substeps)
         self._task.after_step(self.physics)
@@ -170,18 +171,6 @@ class KeypointEnv(gym.Env):
         return self._texture
 
     # -- internals -----------------------------------------------------------------------------
-
-    def _check_action(self, action) -> np.ndarray:
-        action = np.asarray(action)  # float32 or float64 alike: dm_control casts into ctrl
-        if action.dtype.kind not in "fiu":
-            raise InvalidActionError(f"{self.task_spec.id}: action {action!r} is not an array of numbers")
-        if action.shape != self._action_shape:
-            raise InvalidActionError(
-                f"{self.task_spec.id}: action has shape {action.shape}, expected {self._action_shape}"
-            )
-        if not np.isfinite(action).all():
-            raise InvalidActionError(f"{self.task_spec.id}: action contains NaN or infinite values: {action}")
-        return action
 
     def _paint(self, index: int) -> None:
         """Chooses pool texture ``index``; it is generated and uploaded only when a frame is drawn,
