@@ -21,3 +21,15 @@ class InvalidActionError(KpbenchError, ValueError):
 
 class UnknownArgumentError(KpbenchError, TypeError):
     """A keyword argument that ``kpbench.make`` (or ``gymnasium.make``) does not take."""
+
+
+class InvalidArgumentError(KpbenchError, ValueError):
+    """An option or argument outside what it may be: out of range, or not one of its choices."""
+
+
+class MissingFileError(KpbenchError, FileNotFoundError):
+    """A file or folder the caller named that is not there."""
+
+
+class WriteError(KpbenchError, OSError):
+    """An output that could not be written."""

@@ -8,6 +8,7 @@ from collections.abc import Sequence
 import cv2
 import numpy as np
 
+from kpbench.errors import WriteError
 from kpbench.fileio import atomic_path
 
 # Distinct colours (RGB), indexed by keypoint so that a keypoint keeps its colour in every frame.
@@ -69,7 +70,7 @@ def grid(images: Sequence[np.ndarray], columns: int) -> np.ndarray:
 def save_png(path: str | os.PathLike, image: np.ndarray) -> None:
     with atomic_path(path) as temporary:
         if not cv2.imwrite(str(temporary), cv2.cvtColor(image, cv2.COLOR_RGB2BGR)):
-            raise OSError(f"could not write PNG {path}")
+            raise WriteError(f"could not write PNG {path}")
 
 
 def save_mp4(path: str | os.PathLike, frames: Sequence[np.ndarray], fps: int) -> None:
@@ -77,7 +78,7 @@ def save_mp4(path: str | os.PathLike, frames: Sequence[np.ndarray], fps: int) ->
     with atomic_path(path) as temporary:
         writer = cv2.VideoWriter(str(temporary), cv2.VideoWriter_fourcc(*"mp4v"), fps, (width, height))
         if not writer.isOpened():
-            raise OSError(f"OpenCV could not open an MP4 writer for {path}")
+            raise WriteError(f"OpenCV could not open an MP4 writer for {path}")
         for frame in frames:
             writer.write(cv2.cvtColor(frame, cv2.COLOR_RGB2BGR))
         writer.release()

@@ -61,9 +61,9 @@ def make_vec(
     latency on a 50-microsecond step."""
     task = registry.spec(task_id)
     if vectorization not in VECTORIZATIONS:
-        raise ValueError(f"vectorization {vectorization!r} is not one of {VECTORIZATIONS}")
+        raise errors.InvalidArgumentError(f"vectorization {vectorization!r} is not one of {VECTORIZATIONS}")
     if not isinstance(num_envs, int) or num_envs < 1:
-        raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        raise errors.InvalidArgumentError(f"num_envs must be a positive integer, got {num_envs!r}")
     autoreset_mode = _autoreset_mode(autoreset_mode)
     if vectorization == "sync":
         envs = gym.vector.SyncVectorEnv(
@@ -80,7 +80,7 @@ def _autoreset_mode(mode: str | AutoresetMode) -> AutoresetMode:
         return mode
     if isinstance(mode, str) and mode.lower() in AUTORESET_MODES:
         return AUTORESET_MODES[mode.lower()]
-    raise ValueError(f"autoreset_mode {mode!r} is not one of {list(AUTORESET_MODES)}")
+    raise errors.InvalidArgumentError(f"autoreset_mode {mode!r} is not one of {list(AUTORESET_MODES)}")
 
 
 class _Buffers:

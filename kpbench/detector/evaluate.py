@@ -23,6 +23,7 @@ import torch
 
 from kpbench.datasets.reader import KeypointFrames
 from kpbench.detector.model import DetectorConfig, KeypointDetector
+from kpbench.errors import InvalidArgumentError
 
 PCA_COMPONENTS = 20
 # Still and moving frames are the lowest and highest quarters of true motion: a robot's typical
@@ -197,7 +198,7 @@ def cross_fitted(
     width = split.frames.shape[2]
     fold = split.folds()
     if fold.all() or not fold.any():
-        raise ValueError("cross-fitting needs frames from at least two episodes")
+        raise InvalidArgumentError("cross-fitting needs frames from at least two episodes")
     codes = (coder or _Coder(detector, seed))(split)
     folds = []
     for fit, test in ((fold, ~fold), (~fold, fold)):

@@ -22,6 +22,8 @@ import dataclasses
 import torch
 from torch import nn
 
+from kpbench.errors import InvalidArgumentError
+
 HEATMAP = 32  # heatmap and Gaussian-map resolution
 RECONSTRUCTION = 64  # the decoder's output resolution
 ARCHS = ("lean", "vgg")
@@ -37,9 +39,9 @@ class DetectorConfig:
 
     def __post_init__(self) -> None:
         if self.arch not in ARCHS:
-            raise ValueError(f"arch {self.arch!r} is not one of {ARCHS}")
+            raise InvalidArgumentError(f"arch {self.arch!r} is not one of {ARCHS}")
         if self.keypoints < 1 or self.sigma <= 0:
-            raise ValueError("keypoints must be >= 1 and sigma > 0")
+            raise InvalidArgumentError("keypoints must be >= 1 and sigma > 0")
 
 
 def _conv(c_in: int, c_out: int, kernel: int = 3, stride: int = 1, dilation: int = 1) -> list[nn.Module]:

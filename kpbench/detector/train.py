@@ -26,6 +26,7 @@ from kpbench.datasets import rerender, resolve, schema
 from kpbench.detector import evaluate, weights
 from kpbench.detector.model import DetectorConfig, KeypointDetector
 from kpbench.detector.pictures import overlay_grid, reconstruction_grid
+from kpbench.errors import InvalidArgumentError
 from kpbench.fileio import atomic_path, portable_path
 from kpbench.media import save_png
 
@@ -75,9 +76,9 @@ class Recipe:
 
     def __post_init__(self) -> None:
         if self.target not in TARGETS:
-            raise ValueError(f"target {self.target!r} is not one of {TARGETS}")
+            raise InvalidArgumentError(f"target {self.target!r} is not one of {TARGETS}")
         if (self.teacher is None) != (self.distill == 0):
-            raise ValueError("distillation needs both a teacher and a weight > 0 (--teacher DIR --distill W)")
+            raise InvalidArgumentError("distillation needs both a teacher and a weight > 0 (--teacher DIR --distill W)")
 
     @property
     def uses_black_renders(self) -> bool:
@@ -276,7 +277,7 @@ def learning_rate(lr: float, schedule: str, step: int, steps: int) -> float:
         return lr
     if schedule == "cosine":
         return lr / 10 + (lr - lr / 10) * 0.5 * (1 + math.cos(math.pi * step / max(steps - 1, 1)))
-    raise ValueError(f"lr schedule {schedule!r} is not one of {LR_SCHEDULES}")
+    raise InvalidArgumentError(f"lr schedule {schedule!r} is not one of {LR_SCHEDULES}")
 
 
 def _rng_state(checkpoint: dict) -> dict:

@@ -16,6 +16,7 @@ from collections.abc import Iterator
 from tqdm import tqdm
 
 from kpbench import bench
+from kpbench.errors import InvalidArgumentError
 from kpbench.rl import config as configs
 
 # "busy": another process spins on one core throughout, as a user's second job would.
@@ -43,7 +44,7 @@ class Row:
 def load(name: str) -> Iterator[None]:
     """Runs the body under one of ``LOADS``."""
     if name not in LOADS:
-        raise ValueError(f"load {name!r} is not one of {LOADS}")
+        raise InvalidArgumentError(f"load {name!r} is not one of {LOADS}")
     spinner = subprocess.Popen([sys.executable, "-c", "while True: pass"]) if name != "idle" else None
     try:
         yield

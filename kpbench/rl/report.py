@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from kpbench.errors import MissingFileError
 from kpbench.fileio import atomic_path
 
 # The study's Table 2 (Gym's reward scale, 5M steps, 5 seeds) and CleanRL's PPO on dm_control at
@@ -33,6 +34,8 @@ OBSERVATIONS = ("joints", "true-kp", "learned-kp")
 def collect(runs: str | os.PathLike, baselines: str | os.PathLike) -> list[Path]:
     """Copies every finished run under ``runs`` into ``baselines``; returns the result files."""
     runs, baselines = Path(runs), Path(baselines)
+    if not runs.is_dir():
+        raise MissingFileError(f"{runs}: no such folder (expected a sweep's output, <task>/seed<S>/result.json)")
     copied = []
     for result_path in sorted(runs.glob("*/seed*/result.json")):
         result = json.loads(result_path.read_text())
@@ -132,7 +135,7 @@ def report(results: str | os.PathLike, out: str | os.PathLike) -> str:
     """Writes ``out/learning_curves.png`` and ``out/RESULTS.md``; returns the table."""
     grouped = load_results(results)
     if not grouped:
-        raise FileNotFoundError(f"{results}: no result files (run kpbench baselines collect first)")
+        raise MissingFileError(f"{results}: no result files (run kpbench baselines collect first)")
     out = Path(out)
     plot(grouped, out / "learning_curves.png")
     text = table(grouped)

@@ -14,7 +14,7 @@ from collections import defaultdict
 from pathlib import Path
 
 from kpbench import registry, software
-from kpbench.errors import KpbenchError
+from kpbench.errors import KpbenchError, MissingFileError
 from kpbench.fileio import atomic_path
 from kpbench.scoring.schema import MIN_SEEDS, SCHEMA_VERSION
 
@@ -39,6 +39,8 @@ def submission(results: str | os.PathLike, out: str | os.PathLike, budget: int |
     budget, with policies) to ``out``; policy paths are relative to ``out``'s folder. Tasks at an
     older version than the newest are left out, as the leaderboard would reject them."""
     out = Path(out)
+    if not Path(results).is_dir():
+        raise MissingFileError(f"{results}: no such folder (expected result files, from kpbench baselines collect)")
     runs: dict[str, list[dict]] = defaultdict(list)
     for path in sorted(Path(results).glob("*.json")):
         result = json.loads(path.read_text())
