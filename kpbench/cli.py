@@ -7,11 +7,8 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
-from tqdm import tqdm
-
 import kpbench
-from kpbench import media
+from kpbench import media, rollout
 from kpbench.backgrounds import BACKGROUNDS
 from kpbench.errors import KpbenchError
 from kpbench.fileio import portable_argument
@@ -58,31 +55,16 @@ def _render(args: argparse.Namespace) -> None:
         raise KpbenchError(f"--out {out}: the file must end in .png (last frame) or .mp4 (every frame)")
     if args.steps < 0:
         raise KpbenchError(f"--steps must be >= 0, got {args.steps}")
-    env = kpbench.make(args.id)
-    env.action_space.seed(args.seed)
-    observation, info = env.reset(seed=args.seed)
     video = out.suffix.lower() in VIDEO_SUFFIXES
-
-    def picture(observation: np.ndarray, info: dict) -> np.ndarray:
-        frame = env.render()
-        if args.overlay_keypoints:  # learned-kp ids show what the detector found, others the truth
-            points = env.observed_keypoints_2d(observation)
-            return media.overlay_keypoints(frame, info["keypoints_2d"] if points is None else points, args.scale)
-        return media.upscale(frame, args.scale)
-
-    frames = [picture(observation, info)] if video else []
-    for _ in tqdm(range(args.steps), desc=f"render {env.task_spec.id}", unit="step", disable=args.steps < 50):
-        observation, _, terminated, truncated, info = env.step(env.action_space.sample())
-        if video:
-            frames.append(picture(observation, info))
-        if terminated or truncated:
-            observation, info = env.reset()
+    picture = rollout.with_keypoints(args.scale, args.overlay_keypoints)
+    progress = args.steps >= 50
+    episode = rollout.random_rollout(args.id, args.steps, args.seed, picture, every_step=video, progress=progress)
     if video:
-        media.save_mp4(out, frames, fps=env.metadata["render_fps"])
+        media.save_mp4(out, episode.frames, fps=episode.fps)
     else:
-        media.save_png(out, picture(observation, info))
-    env.close()
-    print(f"wrote {out} ({len(frames) if video else 1} frame{'s' if video else ''}, {env.task_spec.id})")
+        media.save_png(out, episode.frames[-1])
+    count = len(episode.frames)
+    print(f"wrote {out} ({count} frame{'s' if video else ''}, {episode.task_id})")
 
 
 def _bench(args: argparse.Namespace) -> None:
@@ -294,7 +276,8 @@ def _detector_video(args: argparse.Namespace) -> None:
     from kpbench.detector import pictures, weights
 
     detector, _ = weights.load(args.checkpoint)
-    pictures.episode_video(detector, args.task, args.out, steps=args.steps, seed=args.seed)
+    episode = pictures.episode_frames(detector, args.task, steps=args.steps, seed=args.seed)
+    media.save_mp4(args.out, episode.frames, episode.fps)
     print(f"wrote {args.out}")
 
 

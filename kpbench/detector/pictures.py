@@ -1,13 +1,15 @@
 """Pictures of a detector: keypoint overlays (colour = keypoint index, consistent across frames;
-size = confidence, as in the study's Figures 1 and 3), reconstructions beside originals, and an
-episode video."""
+size = confidence, as in the study's Figures 1 and 3), reconstructions beside originals, and the
+frames of an episode."""
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 import torch
 
-from kpbench import media
+from kpbench import media, rollout
 from kpbench.detector import evaluate
 from kpbench.detector.model import KeypointDetector
 
@@ -36,24 +38,14 @@ def reconstruction_grid(detector: KeypointDetector, frames: np.ndarray) -> np.nd
     return media.grid(pairs, 4)
 
 
-def episode_video(
-    detector: KeypointDetector, task_id: str, out, steps: int = 200, seed: int = 0, scale: int = 3
-) -> None:
-    """An MP4 of random actions in ``task_id`` with the detector's keypoints drawn on every frame."""
-    import kpbench
-
-    env = kpbench.make(task_id)
-    env.action_space.seed(seed)
-    env.reset(seed=seed)
-    frames = [env.render()]
-    for _ in range(steps):
-        *_, terminated, truncated, _ = env.step(env.action_space.sample())
-        frames.append(env.render())
-        if terminated or truncated:
-            env.reset()
-    fps = env.metadata["render_fps"]
-    env.close()
-    frames = np.stack(frames)
+def episode_frames(
+    detector: KeypointDetector, task_id: str, steps: int = 200, seed: int = 0, scale: int = 3
+) -> rollout.Rollout:
+    """Random actions in ``task_id`` (``kpbench.rollout.random_rollout``), with the detector's
+    keypoints drawn on each of the ``steps + 1`` frames."""
+    episode = rollout.random_rollout(task_id, steps, seed)
+    frames = np.stack(episode.frames)
     keypoints, confidence = evaluate.detect(detector, frames)
     pixels = to_pixels(keypoints, frames.shape[2])
-    media.save_mp4(out, [media.overlay_keypoints(f, p, scale, c) for f, p, c in zip(frames, pixels, confidence)], fps)
+    drawn = [media.overlay_keypoints(f, p, scale, c) for f, p, c in zip(frames, pixels, confidence)]
+    return dataclasses.replace(episode, frames=drawn)

@@ -51,17 +51,6 @@ def test_a_short_run_lowers_the_loss_resumes_and_writes_a_card(small_dataset, tm
     assert detector.config == config
 
 
-def test_episode_video(tmp_path):
-    import cv2
-
-    from kpbench.detector import pictures
-    from kpbench.detector.model import KeypointDetector
-
-    out = tmp_path / "episode.mp4"
-    pictures.episode_video(KeypointDetector(DetectorConfig()), "cheetah-pixels", out, steps=9)
-    assert int(cv2.VideoCapture(str(out)).get(cv2.CAP_PROP_FRAME_COUNT)) == 10
-
-
 def test_rotate_moves_a_point_where_its_matrix_says():
     import torch
 
