@@ -8,10 +8,10 @@ import sys
 from pathlib import Path
 
 import kpbench
-from kpbench import media, rollout
+from kpbench import media, options, rollout
 from kpbench.backgrounds import BACKGROUNDS
+from kpbench.detector.config import TrainConfig
 from kpbench.errors import KpbenchError
-from kpbench.fileio import portable_argument
 from kpbench.observations import PROVIDERS
 from kpbench.tasks import DOMAINS
 
@@ -202,40 +202,12 @@ def _add_data_commands(commands) -> None:
 
 
 def _detector_train(args: argparse.Namespace) -> None:
-    import torch
+    from kpbench.detector.train import train
 
-    from kpbench.detector.model import DetectorConfig
-    from kpbench.detector.train import Recipe, train
-
-    torch.set_num_threads(args.threads)
-    sigma = {} if args.sigma is None else {"sigma": args.sigma}
-    config = DetectorConfig(keypoints=args.keypoints, arch=args.arch, conditional=args.conditional, **sigma)
-    recipe = Recipe(
-        equivariance=args.equivariance,
-        separation=args.separation,
-        concentration=args.concentration,
-        target=args.target,
-        teacher=args.teacher,
-        distill=args.distill,
-        init=args.init,
-    )
-    arguments = [portable_argument(a) for a in sys.argv[3:]]
-    command = " ".join(["kpbench", "detector", "train", *arguments]) if arguments else ""
-    card = train(
-        args.dataset,
-        args.out,
-        None if args.init else config,  # a fine-tuning keeps its start's config
-        steps=args.steps,
-        batch_size=args.batch_size,
-        lr=args.lr,
-        seed=args.seed,
-        lr_schedule=args.lr_schedule,
-        recipe=recipe,
-        eval_every=args.eval_every,
-        command=command,
-    )
+    config = options.from_namespace(TrainConfig, args)
+    card = train(config)
     print(json.dumps(card["quality"]["error_pct_of_width"], indent=2))
-    print(f"wrote {args.out}/detector.safetensors and detector.json")
+    print(f"wrote {config.out}/detector.safetensors and detector.json")
 
 
 def _detector_eval(args: argparse.Namespace) -> None:
@@ -289,39 +261,7 @@ def _add_detector_commands(commands) -> None:
     )
     sub = detector.add_subparsers(dest="detector_command", required=True, metavar="DETECTOR_COMMAND")
     p = sub.add_parser("train", help="train a detector on a dataset", description="Train (or resume) a detector.")
-    p.add_argument("--dataset", required=True, help="catalogue name or .h5 file")
-    p.add_argument("--out", required=True, help="output folder (resumes from its checkpoint.pt)")
-    p.add_argument("--arch", default="lean", choices=["lean", "vgg"], help="encoder (default lean)")
-    p.add_argument("--conditional", action="store_true", help="decoder also sees another frame of the episode")
-    p.add_argument("--keypoints", type=int, default=10, help="K (default 10)")
-    p.add_argument("--steps", type=int, default=5000, help="Adam steps (default 5000)")
-    p.add_argument("--batch-size", type=int, default=32)
-    p.add_argument("--lr", type=float, default=1e-4, help="Adam learning rate (default 1e-4, the study's)")
-    p.add_argument(
-        "--lr-schedule", default="constant", choices=["constant", "cosine"], help="cosine: lr down to lr/10 at the end"
-    )
-    p.add_argument("--sigma", type=float, help="Gaussian width, in [-1, 1] image units (default 0.12)")
-    p.add_argument(
-        "--equivariance",
-        type=float,
-        default=0.0,
-        help="weight of the rotation-equivariance loss (default 0: reconstruction alone; with --teacher, "
-        "rotated frames must give the teacher's keypoints rotated)",
-    )
-    p.add_argument("--separation", type=float, default=0.0, help="weight of the keypoint-overlap prior (default 0)")
-    p.add_argument("--concentration", type=float, default=0.0, help="weight of the heatmap-variance prior (default 0)")
-    p.add_argument(
-        "--target",
-        choices=["frame", "black"],
-        default="frame",
-        help="what the decoder redraws: the frame, or the black re-render of its state (cross-background)",
-    )
-    p.add_argument("--teacher", metavar="DIR", help="distil this detector's keypoints on the black re-render")
-    p.add_argument("--distill", type=float, default=0.0, help="weight of the distillation loss (with --teacher)")
-    p.add_argument("--init", metavar="DIR", help="start from this detector's weights and config (fine-tuning)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--eval-every", type=int, default=1000, help="steps between evaluations and checkpoints")
-    p.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
+    options.add_arguments(p, TrainConfig)
     p.set_defaults(run=_detector_train)
     p = sub.add_parser(
         "eval",

@@ -17,31 +17,15 @@ and a full-resolution decoder made training 3x slower.
 
 from __future__ import annotations
 
-import dataclasses
-
 import torch
 from torch import nn
 
-from kpbench.errors import InvalidArgumentError
+# Re-exported: the model's config was defined here, and importers still find it here.
+from kpbench.detector.config import ARCHS as ARCHS
+from kpbench.detector.config import DetectorConfig
 
 HEATMAP = 32  # heatmap and Gaussian-map resolution
 RECONSTRUCTION = 64  # the decoder's output resolution
-ARCHS = ("lean", "vgg")
-
-
-@dataclasses.dataclass(frozen=True)
-class DetectorConfig:
-    keypoints: int = 10
-    arch: str = "lean"
-    conditional: bool = False
-    sigma: float = 0.12  # Gaussian width, in [-1, 1] image units (about 8 pixels at 128x128)
-    decoder_channels: int = 32
-
-    def __post_init__(self) -> None:
-        if self.arch not in ARCHS:
-            raise InvalidArgumentError(f"arch {self.arch!r} is not one of {ARCHS}")
-        if self.keypoints < 1 or self.sigma <= 0:
-            raise InvalidArgumentError("keypoints must be >= 1 and sigma > 0")
 
 
 def _conv(c_in: int, c_out: int, kernel: int = 3, stride: int = 1, dilation: int = 1) -> list[nn.Module]:
@@ -101,8 +85,9 @@ class KeypointDetector(nn.Module):
     """``forward(frames)`` -> keypoints (B, K, 2) in [-1, 1], confidence (B, K).
     ``reconstruct(frames, appearance_frames)`` -> the decoder's frames, for training."""
 
-    def __init__(self, config: DetectorConfig = DetectorConfig()) -> None:
+    def __init__(self, config: DetectorConfig | None = None) -> None:
         super().__init__()
+        config = config or DetectorConfig()
         self.config = config
         features, channels = _encoder(config.arch)
         self.encoder = nn.Sequential(features, nn.Conv2d(channels, config.keypoints, 1))

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 import time
 from pathlib import Path
 from typing import Any
@@ -24,7 +23,8 @@ from tqdm import tqdm
 from kpbench import software
 from kpbench.datasets import rerender, resolve, schema
 from kpbench.detector import evaluate, weights
-from kpbench.detector.model import DetectorConfig, KeypointDetector
+from kpbench.detector.config import LR_SCHEDULES, Recipe, TrainConfig
+from kpbench.detector.model import KeypointDetector
 from kpbench.detector.pictures import overlay_grid, reconstruction_grid
 from kpbench.errors import InvalidArgumentError
 from kpbench.fileio import atomic_path, portable_path
@@ -40,102 +40,34 @@ def _partners(episode: np.ndarray) -> list[np.ndarray]:
     return [groups[int(e)] for e in episode]
 
 
-TARGETS = ("frame", "black")
+def train(config: TrainConfig, progress: bool = True) -> dict[str, Any]:
+    """Trains (or resumes) the detector ``config`` describes, in ``config.out``, on
+    ``config.threads`` torch threads (restored after); returns its card."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(config.threads)
+    try:
+        return _train(config, progress)
+    finally:
+        torch.set_num_threads(threads)
 
 
-@dataclasses.dataclass(frozen=True)
-class Recipe:
-    """What the loss is made of, beside reconstructing the target through the keypoints.
-
-    ``equivariance`` > 0 adds that weight times the squared distance between the keypoints of each
-    frame rotated by a random angle and the rotated keypoints of the frame (Thewlis et al. 2017).
-    Reconstruction alone lets a keypoint mean "the lowest limb end in the image": on a walker that
-    falls and tumbles, its keypoints then swap body parts whenever the body turns over.
-
-    ``separation`` and ``concentration`` are the priors of Zhang et al. 2018. Without them the
-    heatmaps may stay diffuse and the keypoints huddle in one place, carrying the pose in small
-    joint shifts that only a nonlinear decoder reads: ``concentration`` weighs each heatmap's
-    spatial variance, ``separation`` the overlap exp(-d^2 / 2 sigma^2) of each pair of keypoints.
-
-    ``target="black"`` (cross-background reconstruction): the decoder redraws the black render of
-    the frame's physics state instead of the frame, so that keypoints need not explain a textured
-    background. ``teacher`` with ``distill`` > 0: the squared distance to a black-trained
-    detector's keypoints on that black render, so a textured detector's keypoints mean what the
-    black one's do. Both use the re-render (``kpbench.datasets.rerender``), never keypoint labels.
-    With a teacher, the equivariance term rotates the teacher's keypoints rather than the
-    detector's own. ``init``: start from a trained detector's weights (its config).
-    """
-
-    equivariance: float = 0.0
-    separation: float = 0.0
-    concentration: float = 0.0
-    target: str = "frame"
-    teacher: str | None = None
-    distill: float = 0.0
-    init: str | None = None
-
-    def __post_init__(self) -> None:
-        if self.target not in TARGETS:
-            raise InvalidArgumentError(f"target {self.target!r} is not one of {TARGETS}")
-        if (self.teacher is None) != (self.distill == 0):
-            raise InvalidArgumentError("distillation needs both a teacher and a weight > 0 (--teacher DIR --distill W)")
-
-    @property
-    def uses_black_renders(self) -> bool:
-        return self.target == "black" or self.teacher is not None
-
-    def describe(self) -> dict[str, Any]:
-        """For the card: the recipe, with the teacher and start weights by sha256, and the
-        privileged signal it trained on, if any."""
-        from kpbench.detector.provider import weights_sha256
-
-        described = dataclasses.asdict(self)
-        for name in ("teacher", "init"):
-            if described[name] is not None:
-                described[name] = {"path": portable_path(described[name]), "sha256": weights_sha256(described[name])}
-        described["privileged_signal"] = (
-            "the black re-render of each frame's physics state (kpbench's renderer); no keypoint labels"
-            if self.uses_black_renders
-            else None
-        )
-        return described
-
-
-def train(
-    dataset: str | os.PathLike,
-    out: str | os.PathLike,
-    config: DetectorConfig | None = None,
-    steps: int = 5000,
-    batch_size: int = 32,
-    lr: float = 1e-4,
-    seed: int = 0,
-    lr_schedule: str = "constant",
-    recipe: Recipe | None = None,
-    eval_every: int = 1000,
-    progress: bool = True,
-    command: str = "",
-) -> dict[str, Any]:
-    """Trains (or resumes) a detector in ``out`` with ``recipe`` (see ``Recipe``); returns its card."""
+def _train(run: TrainConfig, progress: bool) -> dict[str, Any]:
     from torch.utils.tensorboard import SummaryWriter
 
-    recipe = recipe or Recipe()
-    learning_rate(lr, lr_schedule, 0, steps)  # an unknown schedule fails before any work
+    recipe, config = run.recipe(), run.detector_config()
+    steps = run.steps
     start_from = weights.load(recipe.init)[0] if recipe.init else None
-    if start_from is not None:
-        if config is not None and config != start_from.config:
-            raise weights.WeightsError(f"--init {recipe.init}: its config {start_from.config} is not {config}")
-        config = start_from.config
-    config = config or DetectorConfig()
-    out, path = Path(out), resolve(dataset)
+    config = start_from.config if start_from is not None else config
+    out, path = Path(run.out), resolve(run.dataset)
     out.mkdir(parents=True, exist_ok=True)
     train_split, test_split = evaluate.Split.load(path, "train"), evaluate.Split.load(path, "test")
-    torch.manual_seed(seed)
+    torch.manual_seed(run.seed)
     detector = KeypointDetector(config)
     if start_from is not None:
         detector.load_state_dict(start_from.state_dict())
     black, teacher_keypoints = _black_signals(recipe, path, train_split, progress)
-    optimizer = torch.optim.Adam(detector.parameters(), lr=lr)
-    rng = np.random.default_rng(seed)
+    optimizer = torch.optim.Adam(detector.parameters(), lr=run.lr)
+    rng = np.random.default_rng(run.seed)
     start = 0
     checkpoint_path = out / "checkpoint.pt"
     if checkpoint_path.exists():
@@ -155,9 +87,9 @@ def train(
     began = time.perf_counter()
     for step in range(start, steps):
         for group in optimizer.param_groups:
-            group["lr"] = learning_rate(lr, lr_schedule, step, steps)
+            group["lr"] = learning_rate(run.lr, run.lr_schedule, step, steps)
         detector.train()
-        rows = rng.integers(len(frames), size=batch_size)
+        rows = rng.integers(len(frames), size=run.batch_size)
         batch = frames[rows]
         appearance = None
         if config.conditional:
@@ -181,23 +113,24 @@ def train(
         if step % 50 == 0:
             writer.add_scalar("train/reconstruction_loss", loss.item(), step)
             bar.set_postfix(loss=f"{loss.item():.5f}")
-        if (step + 1) % eval_every == 0 or step + 1 == steps:
+        if (step + 1) % run.eval_every == 0 or step + 1 == steps:
             _log_evaluation(detector, train_split, test_split, writer, step + 1, sample)
             _save_checkpoint(checkpoint_path, detector, optimizer, step + 1, rng)
     bar.close()
     writer.close()
-    report = evaluate.evaluate(detector, train_split, test_split, seed=seed)
+    report = evaluate.evaluate(detector, train_split, test_split, seed=run.seed)
     card = {
         "training": {
-            "command": command,
+            "command": run.command(),
             "steps": steps,
-            "batch_size": batch_size,
-            "lr": lr,
-            "lr_schedule": lr_schedule,
+            "batch_size": run.batch_size,
+            "lr": run.lr,
+            "lr_schedule": run.lr_schedule,
             **recipe.describe(),
-            "seed": seed,
+            "seed": run.seed,
             "seconds": round(time.perf_counter() - began, 1),
-            "frames_per_second": round((steps - start) * batch_size / max(time.perf_counter() - began, 1e-9), 1),
+            "frames_per_second": round((steps - start) * run.batch_size / max(time.perf_counter() - began, 1e-9), 1),
+            "config": run.describe(),
         },
         "dataset": {"path": portable_path(path), "name": path.stem, "sha256": schema.file_sha256(path)},
         "quality": report,
@@ -265,9 +198,6 @@ def overlap(keypoints: torch.Tensor, sigma: float) -> torch.Tensor:
     d2 = ((keypoints[:, :, None] - keypoints[:, None]) ** 2).sum(dim=-1)
     pairs = torch.exp(-d2 / (2 * sigma**2)) * (1 - torch.eye(k, dtype=keypoints.dtype))
     return pairs.sum(dim=(1, 2)) / (k * (k - 1))
-
-
-LR_SCHEDULES = ("constant", "cosine")
 
 
 def learning_rate(lr: float, schedule: str, step: int, steps: int) -> float:

@@ -1,3 +1,4 @@
+import dataclasses
 import json
 import math
 
@@ -7,8 +8,8 @@ import torch
 
 from kpbench import software
 from kpbench.detector import weights
-from kpbench.detector.model import DetectorConfig
-from kpbench.detector.train import Recipe, learning_rate, train
+from kpbench.detector.config import DetectorConfig, TrainConfig
+from kpbench.detector.train import learning_rate, train
 
 
 def test_learning_rate_schedules():
@@ -23,20 +24,11 @@ def test_learning_rate_schedules():
 
 def test_a_short_run_lowers_the_loss_resumes_and_writes_a_card(small_dataset, tmp_path):
     out = tmp_path / "run"
-    config = DetectorConfig(keypoints=6, conditional=True)
-    before = train(small_dataset, out, config, steps=1, batch_size=8, lr=1e-3, eval_every=1, progress=False)
+    run = TrainConfig(str(small_dataset), str(out), keypoints=6, conditional=True, batch_size=8, lr=1e-3)
+    before = train(dataclasses.replace(run, steps=1, eval_every=1), progress=False)
     first_loss = before["quality"]["heldout_reconstruction_loss"]
-    after = train(
-        small_dataset,
-        out,
-        config,
-        steps=60,
-        batch_size=8,
-        lr=1e-3,
-        recipe=Recipe(separation=0.01, concentration=0.01),
-        eval_every=60,
-        progress=False,
-    )
+    priors = {"separation": 0.01, "concentration": 0.01}
+    after = train(dataclasses.replace(run, steps=60, eval_every=60, **priors), progress=False)
     assert after["training"]["separation"] == 0.01 and after["training"]["concentration"] == 0.01
     assert after["quality"]["heldout_reconstruction_loss"] < first_loss
     card = json.loads((out / weights.CONFIG).read_text())
@@ -48,7 +40,7 @@ def test_a_short_run_lowers_the_loss_resumes_and_writes_a_card(small_dataset, tm
     assert (out / "overlays.png").exists() and (out / "reconstructions.png").exists()
     assert any((out / "tensorboard").iterdir())
     detector, _ = weights.load(out)
-    assert detector.config == config
+    assert detector.config == DetectorConfig(keypoints=6, conditional=True)
 
 
 def test_rotate_moves_a_point_where_its_matrix_says():
@@ -110,21 +102,15 @@ def test_cross_background_distillation_moves_textured_keypoints_to_the_black_tea
     def gap(detector) -> float:  # on held-out textured frames, against the teacher on their black renders
         return float(np.linalg.norm(evaluate.detect(detector, test.frames)[0] - wanted, axis=-1).mean())
 
-    recipe = Recipe(target="black", teacher=str(teacher_folder), distill=1.0, init=str(teacher_folder))
-    card = train(small_dataset, tmp_path / "student", steps=40, batch_size=8, lr=1e-3, recipe=recipe, progress=False)
+    recipe = {"target": "black", "teacher": str(teacher_folder), "distill": 1.0, "init": str(teacher_folder)}
+    run = TrainConfig(str(small_dataset), str(tmp_path / "student"), steps=40, batch_size=8, lr=1e-3, **recipe)
+    card = train(run, progress=False)
     student, _ = weights.load(tmp_path / "student")
     assert gap(student) < 0.7 * gap(teacher), (gap(student), gap(teacher))
     assert student.config == teacher.config  # a fine-tuning keeps its start's config
     training = card["training"]
     assert training["privileged_signal"].startswith("the black re-render") and training["target"] == "black"
     assert training["teacher"]["sha256"] == training["init"]["sha256"] == provider.weights_sha256(teacher_folder)
-
-
-def test_a_recipe_refuses_half_a_distillation():
-    with pytest.raises(ValueError, match="needs both a teacher and a weight"):
-        Recipe(distill=1.0)
-    with pytest.raises(ValueError, match="target 'sky'"):
-        Recipe(target="sky")
 
 
 def test_equivariance_with_a_teacher_teaches_the_teacher_s_keypoints_in_any_orientation(small_dataset, tmp_path):
@@ -151,10 +137,9 @@ def test_equivariance_with_a_teacher_teaches_the_teacher_s_keypoints_in_any_orie
         return sum(gaps) / len(gaps)
 
     def student(name: str, equivariance: float):
-        recipe = Recipe(
-            target="black", teacher=teacher_folder, distill=1.0, init=teacher_folder, equivariance=equivariance
-        )
-        train(small_dataset, tmp_path / name, steps=100, batch_size=8, lr=1e-3, recipe=recipe, seed=0, progress=False)
+        recipe = {"target": "black", "teacher": teacher_folder, "distill": 1.0, "init": teacher_folder}
+        options = {"steps": 100, "batch_size": 8, "lr": 1e-3, "seed": 0, "equivariance": equivariance}
+        train(TrainConfig(str(small_dataset), str(tmp_path / name), **recipe, **options), progress=False)
         return weights.load(tmp_path / name)[0]
 
     upright, turned = student("upright", 0.0), student("turned", 1.0)
