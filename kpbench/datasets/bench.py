@@ -1,4 +1,4 @@
-"""``kpbench data bench``: collection speed beside the pixels env it is bound by, random-access
+"""``kpbench bench data``: collection speed beside the pixels env it is bound by, random-access
 minibatch reading (numpy and a 2-worker DataLoader), and the size of a black dataset."""
 
 from __future__ import annotations
@@ -48,7 +48,9 @@ def _loader_rate(path: Path, batches: int) -> float:
     return count / (time.perf_counter() - start)
 
 
-def main(frames: int = 10000, json_path: str | None = None) -> list[tuple[str, float, str]]:
+def run(frames: int = 10000) -> list[tuple[str, float, str]]:
+    """Collects a ``frames``-frame dataset in a temporary folder and times it; returns (measure,
+    value, unit) rows: collection frames/s beside the env it is bound by, reading frames/s, size."""
     rows = []
     with tempfile.TemporaryDirectory(prefix="kpbench-data-bench-") as directory:
         path = Path(directory) / "bench.h5"
@@ -69,11 +71,17 @@ def main(frames: int = 10000, json_path: str | None = None) -> list[tuple[str, f
         rows.append((f"random minibatches of {BATCH}, DataLoader, 2 workers", _loader_rate(path, 20), "frames/s"))
         size = path.stat().st_size
         rows += [(f"file size, {frames} black frames", size / 1e6, "MB"), ("per frame", size / frames / 1e3, "kB")]
-    print(f"{'measure':52} {'value':>10}  unit")
-    for name, value, unit in rows:
-        print(f"{name:52} {value:10.1f}  {unit}")
-    if json_path:
-        with atomic_path(json_path) as temporary:
-            temporary.write_text(json.dumps([{"measure": n, "value": v, "unit": u} for n, v, u in rows], indent=2))
-        print(f"wrote {json_path}")
     return rows
+
+
+def table(rows: list[tuple[str, float, str]]) -> str:
+    """The rows of ``run`` as a text table."""
+    lines = [f"{'measure':52} {'value':>10}  unit"]
+    lines += [f"{name:52} {value:10.1f}  {unit}" for name, value, unit in rows]
+    return "\n".join(lines)
+
+
+def write_json(rows: list[tuple[str, float, str]], path: str) -> None:
+    """Writes the rows of ``run`` to ``path`` as a JSON list of {measure, value, unit}."""
+    with atomic_path(path) as temporary:
+        temporary.write_text(json.dumps([{"measure": n, "value": v, "unit": u} for n, v, u in rows], indent=2))

@@ -1,4 +1,4 @@
-"""``kpbench detector bench``: detector inference and training frames/s by encoder and batch, and
+"""``kpbench bench detector``: detector inference and training frames/s by encoder and batch, and
 learned-kp env steps/s beside the pixels env it is built on, measured in the same run."""
 
 from __future__ import annotations

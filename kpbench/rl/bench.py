@@ -1,4 +1,4 @@
-"""``kpbench train-bench``: PPO training env steps/s per task (the reference config), split into
+"""``kpbench bench train``: PPO training env steps/s per task (the reference config), split into
 rollout (env steps + policy actions) and update (PPO epochs) time, beside the same vector env
 stepped with random actions in the same run; on an idle machine and with another process holding
 one core, for each torch thread count of the update (how the config's ``threads`` were chosen)."""

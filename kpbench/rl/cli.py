@@ -1,11 +1,12 @@
-"""The PPO commands of ``kpbench``: ``train``, ``evaluate``, ``sweep`` and ``train-bench``."""
+"""The PPO commands of ``kpbench``: ``train``, ``evaluate``, ``sweep``, ``baselines`` and ``bench train``."""
 
 from __future__ import annotations
 
 import argparse
 import json
 
-from kpbench.errors import KpbenchError
+from kpbench import clitools
+from kpbench.errors import InvalidArgumentError
 
 
 def parse_overrides(items: list[str]) -> dict:
@@ -17,7 +18,7 @@ def parse_overrides(items: list[str]) -> dict:
     for item in items:
         key, sep, text = item.partition("=")
         if not sep or "." not in key:
-            raise KpbenchError(f"--set {item!r}: expected SECTION.KEY=VALUE, e.g. algorithm.learning_rate=1e-4")
+            raise InvalidArgumentError(f"--set {item!r}: expected SECTION.KEY=VALUE, e.g. algorithm.learning_rate=1e-4")
         try:
             value = tomllib.loads(f"v = {text}")["v"]
         except tomllib.TOMLDecodeError:
@@ -74,10 +75,7 @@ def _train_bench(args: argparse.Namespace) -> None:
     from kpbench.rl import bench
 
     rows = bench.run(args.tasks, args.iterations, args.threads, args.load)
-    print(bench.table(rows))
-    if args.json:
-        bench.write_json(rows, args.json, args.iterations)
-        print(f"wrote {args.json}")
+    clitools.print_table(bench.table(rows), args.json, lambda path: bench.write_json(rows, path, args.iterations))
 
 
 def _baselines_collect(args: argparse.Namespace) -> None:
@@ -105,9 +103,8 @@ def _add_config_options(p: argparse.ArgumentParser) -> None:
     )
 
 
-def add_commands(commands) -> None:
-    from kpbench.rl.bench import LOADS
-
+def add_commands(commands: argparse._SubParsersAction) -> None:
+    """Adds ``train``, ``evaluate``, ``sweep`` and the ``baselines`` group to the ``kpbench`` command."""
     p = commands.add_parser(
         "train",
         help="train PPO (rsl-rl) on a task",
@@ -162,13 +159,12 @@ def add_commands(commands) -> None:
     p.add_argument("--out", default="baselines")
     p.set_defaults(run=_baselines_report)
 
-    p = commands.add_parser(
-        "train-bench",
-        help="PPO training throughput per task",
-        description="Env steps/s of PPO training per task, split into rollout and update time, "
-        "beside the env alone in the same run; on an idle machine and with another process holding one "
-        "core, for each torch thread count of the update.",
-    )
+    BENCHMARK.add_old_spelling(commands, "train-bench", "kpbench train-bench")
+
+
+def _add_bench_options(p: argparse.ArgumentParser) -> None:
+    from kpbench.rl.bench import LOADS
+
     p.add_argument(
         "--tasks",
         nargs="+",
@@ -185,5 +181,15 @@ def add_commands(commands) -> None:
         default=list(LOADS),
         help="idle, and/or busy: another process spinning on one core throughout (default: both)",
     )
-    p.add_argument("--json", help="also write the table as JSON")
-    p.set_defaults(run=_train_bench)
+    clitools.add_json_option(p, "table")
+
+
+BENCHMARK = clitools.Benchmark(
+    "train",
+    help="PPO training throughput per task",
+    description="Env steps/s of PPO training per task, split into rollout and update time, beside the env "
+    "alone in the same run; on an idle machine and with another process holding one core, for each torch "
+    "thread count of the update.",
+    add_options=_add_bench_options,
+    run=_train_bench,
+)

@@ -74,3 +74,25 @@ def test_loading_a_dataset_not_in_the_cache_names_the_command_that_gets_it(monke
     monkeypatch.setenv("KPBENCH_DATA_URL", "https://mirror.example.org/kpbench")
     with pytest.raises(DatasetError, match=r"run `kpbench data get walker-black-10k-v0`$"):
         datasets.load("walker-black-10k-v0")
+
+
+@pytest.mark.parametrize("spelling", [["bench", "data"], ["data", "bench"]])
+def test_bench_data_and_its_old_spelling(spelling, monkeypatch, tmp_path, capsys):
+    from kpbench.datasets import bench
+
+    monkeypatch.setattr(
+        bench, "run", lambda frames: [("collection (2 shards, 2 processes)", float(frames), "frames/s")]
+    )
+    out = tmp_path / "bench.json"
+    assert cli.main([*spelling, "--frames", "123", "--json", str(out)]) == 0
+    captured = capsys.readouterr()
+    assert captured.out.splitlines() == [
+        f"{'measure':52} {'value':>10}  unit",
+        f"{'collection (2 shards, 2 processes)':52} {123.0:10.1f}  frames/s",
+        f"wrote {out}",
+    ]
+    assert json.loads(out.read_text()) == [
+        {"measure": "collection (2 shards, 2 processes)", "value": 123.0, "unit": "frames/s"}
+    ]
+    notice = "kpbench: `kpbench data bench` is deprecated and goes in the next version; use `kpbench bench data`\n"
+    assert captured.err == (notice if spelling == ["data", "bench"] else "")

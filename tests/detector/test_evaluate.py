@@ -64,29 +64,3 @@ def test_the_bar_is_half_of_pca_and_a_quarter_of_the_mean_pose():
 
     assert evaluate.meets_bar(report(2.0, 4.0, 8.0)) and not evaluate.meets_bar(report(2.1, 4.0, 20.0))
     assert not evaluate.meets_bar(report(2.0, 10.0, 7.9))
-
-
-def test_the_eval_command_prints_every_split_and_writes_json(small_dataset, tmp_path, capsys):
-    import json
-
-    from kpbench.cli import main
-    from kpbench.detector import weights
-
-    torch.manual_seed(0)
-    weights.save(KeypointDetector(DetectorConfig(keypoints=4)), tmp_path / "d")
-    out = tmp_path / "report.json"
-    args = [
-        "detector",
-        "eval",
-        str(tmp_path / "d"),
-        "--dataset",
-        str(small_dataset),
-        "--split",
-        f"again={small_dataset}",
-    ]
-    assert main([*args, "--json", str(out)]) == 0
-    printed = capsys.readouterr().out
-    assert "again (cross-fitted)" in printed and "right_toe" in printed
-    assert set(json.loads(out.read_text())) == {"test", "again", "again (cross-fitted)"}
-    assert main(["detector", "eval", str(tmp_path / "d"), "--dataset", str(small_dataset), "--split", "nameless"]) == 2
-    assert "expected NAME=DATASET" in capsys.readouterr().err

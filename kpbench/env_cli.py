@@ -1,0 +1,150 @@
+"""The task commands of ``kpbench``: ``list``, ``info``, ``render`` and ``bench env``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import kpbench
+from kpbench import clitools, media, registry, rollout
+from kpbench.backgrounds import BACKGROUNDS
+from kpbench.errors import InvalidArgumentError
+from kpbench.observations import PROVIDERS
+from kpbench.registry import TaskSpec
+from kpbench.tasks import DOMAINS
+
+VIDEO_SUFFIXES = (".mp4",)
+IMAGE_SUFFIXES = (".png",)
+
+
+def _built_observation_shape(task: TaskSpec) -> tuple[int, ...]:
+    """The observation shape of ``task``, read off a built env (a learned-kp one exports its
+    detector to ONNX first: seconds per task)."""
+    env = kpbench.make(task.id)
+    try:
+        return tuple(env.observation_space.shape)
+    finally:
+        env.close()
+
+
+# The registry's shape from the spec alone where it has one, without building anything.
+observation_shape = getattr(registry, "observation_shape", _built_observation_shape)
+
+
+def _list(args: argparse.Namespace) -> None:
+    rows = []
+    for task_id in kpbench.list_tasks(all_versions=args.all_versions):
+        task = kpbench.spec(task_id)
+        rows.append((task_id, task.domain, task.observation, task.background, observation_shape(task)))
+    if args.json:
+        print(json.dumps([dict(zip(("id", "domain", "observation", "background", "shape"), r)) for r in rows]))
+        return
+    print(f"{'id':38} {'domain':8} {'observation':12} {'background':17} shape")
+    for task_id, domain, observation, background, shape in rows:
+        print(f"{task_id:38} {domain:8} {observation:12} {background:17} {shape}")
+
+
+def _info(args: argparse.Namespace) -> None:
+    task = kpbench.spec(args.id)
+    env = kpbench.make(task.id)
+    described = task.describe()
+    described.update(
+        gym_id=task.gym_id,
+        observation_space=str(env.observation_space),
+        action_space=str(env.action_space),
+        keypoints=list(env.robot.keypoint_names),
+        joint_positions=list(env.robot.joint_names),
+    )
+    env.close()
+    print(json.dumps(described, indent=2, default=str))
+
+
+def _render(args: argparse.Namespace) -> None:
+    out = Path(args.out)
+    if out.suffix.lower() not in VIDEO_SUFFIXES + IMAGE_SUFFIXES:
+        raise InvalidArgumentError(f"--out {out}: the file must end in .png (last frame) or .mp4 (every frame)")
+    if args.steps < 0:
+        raise InvalidArgumentError(f"--steps must be >= 0, got {args.steps}")
+    video = out.suffix.lower() in VIDEO_SUFFIXES
+    picture = rollout.with_keypoints(args.scale, args.overlay_keypoints)
+    progress = args.steps >= 50
+    episode = rollout.random_rollout(args.id, args.steps, args.seed, picture, every_step=video, progress=progress)
+    if video:
+        media.save_mp4(out, episode.frames, fps=episode.fps)
+    else:
+        media.save_png(out, episode.frames[-1])
+    count = len(episode.frames)
+    print(f"wrote {out} ({count} frame{'s' if video else ''}, {episode.task_id})")
+
+
+def _bench(args: argparse.Namespace) -> None:
+    from kpbench import bench
+
+    before = bench.cpu_times()
+    rows = bench.run(args.domains, args.observations, args.backgrounds, seconds=args.seconds, vector=not args.no_vector)
+    steal = bench.steal_fraction(before, bench.cpu_times())
+    table = bench.table(rows) + (
+        f"\nCPU time stolen by the hypervisor during the run: {steal:.1%} (timings are best of {bench.REPEATS})"
+    )
+    clitools.print_table(table, args.json, lambda path: bench.write_json(rows, path, args.seconds, steal))
+
+
+def add_commands(commands: argparse._SubParsersAction) -> None:
+    """Adds ``list``, ``info`` and ``render`` to the ``kpbench`` command."""
+    p = commands.add_parser("list", help="list every task id", description="List every task id with its shape.")
+    p.add_argument("--all-versions", action="store_true", help="include superseded versions")
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p.set_defaults(run=_list)
+
+    p = commands.add_parser("info", help="show a task's spec", description="Print a task's full versioned spec.")
+    p.add_argument("id", help="task id, e.g. walker-true-kp")
+    p.set_defaults(run=_info)
+
+    p = commands.add_parser(
+        "render",
+        help="render a task to PNG or MP4",
+        description="Run random actions and save the last frame (.png) or every frame (.mp4).",
+    )
+    p.add_argument("id", help="task id, e.g. walker-true-kp")
+    p.add_argument("--out", required=True, help="output FILE.png or FILE.mp4")
+    p.add_argument("--steps", type=int, default=100, help="env steps to run (default 100)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the episode and the actions (default 0)")
+    p.add_argument(
+        "--overlay-keypoints",
+        action="store_true",
+        help="draw the keypoints, one colour each (on learned-kp ids: the detector's)",
+    )
+    p.add_argument("--scale", type=int, default=4, help="upscale factor of the saved frames (default 4)")
+    p.set_defaults(run=_render)
+
+
+def _add_bench_options(p: argparse.ArgumentParser, shown: bool = True) -> None:
+    def described(text: str | None) -> str | None:
+        return text if shown else argparse.SUPPRESS
+
+    p.add_argument("--json", metavar="FILE", help=described("also write the results as JSON"))
+    p.add_argument("--seconds", type=float, default=2.0, help=described("timing per configuration (default 2)"))
+    p.add_argument("--domains", nargs="+", default=list(DOMAINS), choices=list(DOMAINS), help=described(None))
+    p.add_argument("--observations", nargs="+", default=list(PROVIDERS), choices=list(PROVIDERS), help=described(None))
+    p.add_argument(
+        "--backgrounds", nargs="+", default=list(BACKGROUNDS), choices=list(BACKGROUNDS), help=described(None)
+    )
+    p.add_argument("--no-vector", action="store_true", help=described("skip the async x2 vector envs"))
+
+
+BENCHMARK = clitools.Benchmark(
+    "env",
+    help="env steps/s against raw dm_control",
+    description="Steps/s of raw dm_control, dm_control with its default render, and every kpbench "
+    "observation x background, single env and async x2, with ratios.",
+    add_options=_add_bench_options,
+    run=_bench,
+)
+
+
+def add_legacy_bench(bench: argparse.ArgumentParser) -> None:
+    """``kpbench bench [OPTIONS]`` with no benchmark named: the env benchmark, deprecated (its
+    options are accepted but not listed in ``kpbench bench --help``)."""
+    _add_bench_options(bench, shown=False)
+    bench.set_defaults(run=clitools.deprecated(_bench, "kpbench bench [OPTIONS]", "kpbench bench env [OPTIONS]"))

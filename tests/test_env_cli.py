@@ -1,0 +1,104 @@
+import json
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+
+import kpbench
+from kpbench import cli, env_cli, media
+
+
+def kpbench_cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "kpbench.cli", *args], capture_output=True, text=True, timeout=300)
+
+
+def test_list_shows_every_task(capsys):
+    assert cli.main(["list", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert len(rows) == 32
+    shapes = {row["id"]: tuple(row["shape"]) for row in rows}
+    assert shapes["walker-true-kp-v0"] == (33,) and shapes["cheetah-pixels-textured-v0"] == (128, 128, 3)
+    assert shapes["walker-learned-kp-textured-heldout-v2"] == (29,)
+
+
+def test_info_prints_the_versioned_spec(capsys):
+    assert cli.main(["info", "cheetah-true-kp-textured"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["id"] == "cheetah-true-kp-textured-v0" and info["version"] == 0
+    assert info["render"]["camera"] == "side" and len(info["keypoints"]) == 9
+
+
+def test_render_overlays_the_detectors_keypoints_on_learned_kp_ids(tmp_path):
+    png = tmp_path / "learned.png"
+    assert cli.main(["render", "cheetah-learned-kp", "--out", str(png), "--steps", "3", "--overlay-keypoints"]) == 0
+    env = kpbench.make("cheetah-learned-kp")
+    env.action_space.seed(0)
+    observation, info = env.reset(seed=0)
+    for _ in range(3):
+        observation, *_, info = env.step(env.action_space.sample())
+    learned = media.overlay_keypoints(env.render(), env.observed_keypoints_2d(observation), 4)
+    true = media.overlay_keypoints(env.render(), info["keypoints_2d"], 4)
+    env.close()
+    drawn = cv2.cvtColor(cv2.imread(str(png)), cv2.COLOR_BGR2RGB)
+    np.testing.assert_array_equal(drawn, learned)
+    assert not np.array_equal(drawn, true)
+
+
+def test_render_png_and_mp4(tmp_path):
+    png, mp4 = tmp_path / "frame.png", tmp_path / "episode.mp4"
+    assert cli.main(["render", "walker-true-kp", "--out", str(png), "--steps", "5", "--overlay-keypoints"]) == 0
+    assert cv2.imread(str(png)).shape == (512, 512, 3)
+    assert cli.main(["render", "cheetah-pixels-textured", "--out", str(mp4), "--steps", "12", "--scale", "2"]) == 0
+    video = cv2.VideoCapture(str(mp4))
+    assert int(video.get(cv2.CAP_PROP_FRAME_COUNT)) == 13 and int(video.get(cv2.CAP_PROP_FRAME_WIDTH)) == 256
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["episode.mp4", "frame.png"]  # no temporary left
+
+
+def test_bench_writes_a_table_and_json(tmp_path):
+    out = tmp_path / "bench.json"
+    result = kpbench_cli(
+        "bench",
+        "env",
+        "--seconds",
+        "0.2",
+        "--domains",
+        "cheetah",
+        "--observations",
+        "pixels",
+        "--backgrounds",
+        "black",
+        "--json",
+        str(out),
+    )
+    assert result.returncode == 0, result.stderr
+    assert "dm_control + physics.render" in result.stdout and "async x2" in result.stdout
+    rows = json.loads(out.read_text())["rows"]
+    assert {(r["config"], r["mode"]) for r in rows} == {
+        ("dm_control", "single"),
+        ("dm_control + physics.render", "single"),
+        ("pixels-black", "single"),
+        ("pixels-black", "async x2"),
+    }
+    assert all(r["steps_per_s"] > 0 for r in rows)
+
+
+def test_list_reads_each_shape_through_one_call(monkeypatch, capsys):
+    seen = []
+
+    def shape(task):
+        seen.append(task.id)
+        return (7,)
+
+    monkeypatch.setattr(env_cli, "observation_shape", shape)
+    assert cli.main(["list", "--all-versions"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert len(seen) == len(kpbench.list_tasks(all_versions=True)) == len(lines) - 1
+    assert all(line.endswith("(7,)") for line in lines[1:])
+
+
+def test_the_built_shape_is_the_env_s():
+    task = kpbench.spec("walker-true-kp")
+    env = kpbench.make(task.id)
+    assert env_cli.observation_shape(task) == env.observation_space.shape == (33,)
+    env.close()
