@@ -1,4 +1,8 @@
-"""The ``kpbench`` command: the commands of each package (their ``add_commands``), assembled."""
+"""The ``kpbench`` command: the commands of each package (their ``add_commands``), assembled.
+
+Only kpbench's own errors (``kpbench.errors.KpbenchError``: a bad argument, a missing file, a
+refused input) end a command with a one-line message and exit status 2; any other exception is a
+bug and propagates with its traceback."""
 
 from __future__ import annotations
 
@@ -51,7 +55,7 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # output piped into `head` and the like
         sys.stderr.close()
         return 0
-    except (KpbenchError, ValueError, OSError) as error:
+    except KpbenchError as error:
         print(f"kpbench {args.command}: error: {error}", file=sys.stderr)
         return 2
     return 0

@@ -5,7 +5,8 @@ import sys
 
 import pytest
 
-from kpbench import bench, cli
+from kpbench import bench, cli, env_cli
+from kpbench.errors import KpbenchError
 
 
 def _commands(parser: argparse.ArgumentParser, prefix: tuple[str, ...] = ()):
@@ -64,6 +65,46 @@ def test_bad_input_is_one_line_and_exit_2(args, message):
     result = kpbench_cli(*args)
     assert result.returncode == 2
     assert message in result.stderr and len(result.stderr.strip().splitlines()) == 1
+
+
+def test_a_kpbench_error_is_one_stderr_line_and_exit_2(monkeypatch, capsys):
+    def refuse(args):
+        raise KpbenchError("no such thing")
+
+    monkeypatch.setattr(env_cli, "_info", refuse)
+    assert cli.main(["info", "walker-joints"]) == 2
+    captured = capsys.readouterr()
+    assert captured.err == "kpbench info: error: no such thing\n" and captured.out == ""
+
+
+@pytest.mark.parametrize("error", [ZeroDivisionError, ValueError, OSError, KeyError])
+def test_any_other_exception_is_a_bug_and_propagates(monkeypatch, error):
+    def fail(args):
+        raise error("a bug")
+
+    monkeypatch.setattr(env_cli, "_info", fail)
+    with pytest.raises(error, match="a bug"):
+        cli.main(["info", "walker-joints"])
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["data", "verify", "{missing}/data.h5"], "no such dataset file"),
+        (["data", "list", "--catalogue", "{missing}/catalogue.json"], "unreadable catalogue"),
+        (["detector", "eval", "{missing}/detector", "--dataset", "{missing}/data.h5"], "no such detector"),
+        (["detector", "video", "{missing}/detector", "--task", "walker-pixels", "--out", "{tmp}/v.mp4"], "no such"),
+        (["evaluate", "cheetah-joints", "--policy", "{missing}/policy.onnx"], "no such policy file"),
+        (["baselines", "collect", "{missing}/runs", "--baselines", "{tmp}/b"], "no such folder"),
+        (["baselines", "report", "--results", "{missing}/results", "--out", "{tmp}/b"], "no result files"),
+        (["reference-submission", "--results", "{missing}/results", "--out", "{tmp}/s.json"], "no such folder"),
+    ],
+)
+def test_a_missing_file_named_on_the_command_line_is_one_line(args, message, tmp_path, capsys):
+    paths = {"missing": str(tmp_path / "missing"), "tmp": str(tmp_path)}
+    assert cli.main([a.format(**paths) for a in args]) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1 and err.startswith(f"kpbench {args[0]}: error: ")
 
 
 def _fake_env_bench(monkeypatch):
