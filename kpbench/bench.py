@@ -16,9 +16,7 @@ from kpbench.backgrounds import BACKGROUNDS
 from kpbench.loops import async_loop, single_loop
 from kpbench.observations import PROVIDERS
 from kpbench.tasks import DOMAINS
-from kpbench.timing import REPEATS as REPEATS  # kpbench.cli reads these three here
-from kpbench.timing import cpu_times as cpu_times
-from kpbench.timing import steal_fraction as steal_fraction
+from kpbench.timing import REPEATS
 
 RAW = "dm_control"
 RAW_RENDER = "dm_control + physics.render"

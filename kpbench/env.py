@@ -13,7 +13,7 @@ from gymnasium import spaces
 
 from kpbench import backgrounds, registry
 from kpbench.actions import check_action
-from kpbench.errors import UnknownArgumentError
+from kpbench.errors import InvalidArgumentError, UnknownArgumentError
 from kpbench.observations import PROVIDERS, StepView
 from kpbench.rendering import Renderer
 from kpbench.robot import Robot, model_xml, quiet_model_warnings
@@ -58,7 +58,7 @@ class KeypointEnv(gym.Env):
         if include_confidence:
             self.task_spec = provider.with_confidence(self.task_spec)
         if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode {render_mode!r} is not supported: use 'rgb_array' (or None)")
+            raise InvalidArgumentError(f"render_mode {render_mode!r} is not supported: use 'rgb_array' (or None)")
         self.render_mode = render_mode
         task = self.task_spec
         registered = gym.registry.get(task.gym_id)
@@ -120,7 +120,7 @@ class KeypointEnv(gym.Env):
         options = dict(options or {})
         unknown = sorted(set(options) - set(RESET_OPTIONS))
         if unknown:
-            raise ValueError(f"unknown reset option(s) {unknown}; accepted: {list(RESET_OPTIONS)}")
+            raise InvalidArgumentError(f"unknown reset option(s) {unknown}; accepted: {list(RESET_OPTIONS)}")
         self._random.seed(int(self.np_random.integers(2**31)))
         if self._painter is not None:
             index = options.get("texture")
@@ -177,7 +177,7 @@ class KeypointEnv(gym.Env):
         so that state-only tasks on textured backgrounds pay nothing per episode."""
         pool = self._painter.pool
         if not 0 <= index < pool.size:
-            raise ValueError(f"texture index {index} is outside pool {pool.name!r} (0 to {pool.size - 1})")
+            raise InvalidArgumentError(f"texture index {index} is outside pool {pool.name!r} (0 to {pool.size - 1})")
         self._texture, self._unpainted = pool.texture_id(index), index
 
     def _render_frame(self) -> np.ndarray:
@@ -190,7 +190,7 @@ class KeypointEnv(gym.Env):
 
     def _painter_index(self, texture: str) -> int:
         if self._painter is None or not texture.startswith(f"{self._painter.pool.name}-"):
-            raise ValueError(f"texture {texture!r} does not belong to background {self._background.name!r}")
+            raise InvalidArgumentError(f"texture {texture!r} does not belong to background {self._background.name!r}")
         return int(texture.rsplit("-", 1)[1])
 
     def keypoint_info(self) -> dict[str, Any]:

@@ -62,9 +62,9 @@ def make_vec(
     latency on a 50-microsecond step."""
     task = registry.spec(task_id)
     if vectorization not in VECTORIZATIONS:
-        raise ValueError(f"vectorization {vectorization!r} is not one of {VECTORIZATIONS}")
+        raise errors.InvalidArgumentError(f"vectorization {vectorization!r} is not one of {VECTORIZATIONS}")
     if not isinstance(num_envs, int) or num_envs < 1:
-        raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        raise errors.InvalidArgumentError(f"num_envs must be a positive integer, got {num_envs!r}")
     autoreset_mode = _autoreset_mode(autoreset_mode)
     if vectorization == "sync":
         envs = gym.vector.SyncVectorEnv(
@@ -81,7 +81,7 @@ def _autoreset_mode(mode: str | AutoresetMode) -> AutoresetMode:
         return mode
     if isinstance(mode, str) and mode.lower() in AUTORESET_MODES:
         return AUTORESET_MODES[mode.lower()]
-    raise ValueError(f"autoreset_mode {mode!r} is not one of {list(AUTORESET_MODES)}")
+    raise errors.InvalidArgumentError(f"autoreset_mode {mode!r} is not one of {list(AUTORESET_MODES)}")
 
 
 class _Buffers:
@@ -296,7 +296,7 @@ class ProcessVectorEnv(gym.vector.VectorEnv):
         seeds = [seed + i for i in range(self.num_envs)] if isinstance(seed, int) else seed
         seeds = [None] * self.num_envs if seeds is None else list(seeds)
         if len(seeds) != self.num_envs:
-            raise ValueError(f"reset got {len(seeds)} seeds for {self.num_envs} envs")
+            raise errors.InvalidArgumentError(f"reset got {len(seeds)} seeds for {self.num_envs} envs")
         self._textures[:] = self._run("reset", [(s, options) for s in seeds])
         observations, *_, infos = self._outputs()
         return observations, infos

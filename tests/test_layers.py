@@ -11,13 +11,13 @@ import kpbench.tasks
 FLOORS = {
     **dict.fromkeys(("errors", "version", "spec", "domain", "camera"), 0),
     **dict.fromkeys(("fileio", "software", "actions", "glbackend", "tasks"), 1),
-    **dict.fromkeys(("timing", "media", "rendering"), 2),
+    **dict.fromkeys(("timing", "media", "rendering", "options", "clitools"), 2),
     **dict.fromkeys(("backgrounds", "robot"), 3),
     "observations": 4,
     "registry": 5,
     "env": 6,
     "vector": 7,
-    "loops": 8,  # the timed env loops of every bench
+    **dict.fromkeys(("loops", "rollout"), 8),  # timed env loops of the benches; episodes as pictures
     **dict.fromkeys(("datasets", "rl", "bench"), 9),  # consumers of envs
     **dict.fromkeys(("detector", "scoring"), 10),  # detector training reads datasets; scoring runs policies
     "env_cli": 11,

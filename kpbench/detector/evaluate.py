@@ -23,6 +23,7 @@ import torch
 
 from kpbench.camera import normalized_to_pixels
 from kpbench.datasets.reader import KeypointFrames
+from kpbench.errors import InvalidArgumentError
 from kpbench.observations.network import DetectorConfig, KeypointDetector
 
 PCA_COMPONENTS = 20
@@ -198,7 +199,7 @@ def cross_fitted(
     width = split.frames.shape[2]
     fold = split.folds()
     if fold.all() or not fold.any():
-        raise ValueError("cross-fitting needs frames from at least two episodes")
+        raise InvalidArgumentError("cross-fitting needs frames from at least two episodes")
     codes = (coder or _Coder(detector, seed))(split)
     folds = []
     for fit, test in ((fold, ~fold), (~fold, fold)):

@@ -11,6 +11,8 @@ from typing import TYPE_CHECKING, ClassVar
 import numpy as np
 from gymnasium import spaces
 
+from kpbench.errors import InvalidArgumentError
+
 if TYPE_CHECKING:
     from kpbench.robot import Robot, Sizes
     from kpbench.spec import TaskSpec
@@ -67,12 +69,14 @@ class ObservationProvider(abc.ABC):
     @classmethod
     def with_weights(cls, task: TaskSpec, folder: str) -> TaskSpec:
         """``task`` with its pinned weights replaced by those in ``folder``."""
-        raise ValueError(f"{task.id}: only tasks whose observation comes from a detector take weights=")
+        raise InvalidArgumentError(f"{task.id}: only tasks whose observation comes from a detector take weights=")
 
     @classmethod
     def with_confidence(cls, task: TaskSpec) -> TaskSpec:
         """``task`` with the detector's keypoint confidences appended to the observation."""
-        raise ValueError(f"{task.id}: only tasks whose observation comes from a detector take include_confidence=")
+        raise InvalidArgumentError(
+            f"{task.id}: only tasks whose observation comes from a detector take include_confidence="
+        )
 
 
 def vector_space(dims: int) -> spaces.Box:

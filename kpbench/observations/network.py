@@ -18,39 +18,14 @@ and a full-resolution decoder made training 3x slower.
 
 from __future__ import annotations
 
-import dataclasses
-
 import torch
 from torch import nn
 
+from kpbench.observations.architecture import ARCHS as ARCHS  # re-exported with the model
+from kpbench.observations.architecture import DetectorConfig
+
 HEATMAP = 32  # heatmap and Gaussian-map resolution
 RECONSTRUCTION = 64  # the decoder's output resolution
-ARCHS = ("lean", "vgg")
-
-
-@dataclasses.dataclass(frozen=True)
-class DetectorConfig:
-    """The architecture of a keypoint detector: everything its weights file needs to be read."""
-
-    keypoints: int = 10
-    arch: str = "lean"
-    conditional: bool = False
-    sigma: float = 0.12  # Gaussian width, in [-1, 1] image units (about 8 pixels at 128x128)
-    decoder_channels: int = 32
-    frame_size: int = 128  # the square RGB frames it reads: the tasks' render width and height
-
-    def __post_init__(self) -> None:
-        if self.arch not in ARCHS:
-            raise ValueError(f"arch {self.arch!r} is not one of {ARCHS}")
-        if self.keypoints < 1 or self.sigma <= 0 or self.frame_size < 32:
-            raise ValueError("keypoints must be >= 1, sigma > 0 and frame_size >= 32")
-
-    @property
-    def frame_shape(self) -> tuple[int, int, int]:
-        """(height, width, 3): the uint8 frames the detector reads."""
-        return (self.frame_size, self.frame_size, 3)
-
-
 def _conv(c_in: int, c_out: int, kernel: int = 3, stride: int = 1, dilation: int = 1) -> list[nn.Module]:
     padding = dilation * (kernel // 2)
     return [nn.Conv2d(c_in, c_out, kernel, stride, padding, dilation), nn.ReLU(inplace=True)]
@@ -108,8 +83,9 @@ class KeypointDetector(nn.Module):
     """``forward(frames)`` -> keypoints (B, K, 2) in [-1, 1], confidence (B, K).
     ``reconstruct(frames, appearance_frames)`` -> the decoder's frames, for training."""
 
-    def __init__(self, config: DetectorConfig = DetectorConfig()) -> None:
+    def __init__(self, config: DetectorConfig | None = None) -> None:
         super().__init__()
+        config = config or DetectorConfig()
         self.config = config
         features, channels = _encoder(config.arch)
         self.encoder = nn.Sequential(features, nn.Conv2d(channels, config.keypoints, 1))

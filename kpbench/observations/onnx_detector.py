@@ -13,6 +13,7 @@ import warnings
 
 import numpy as np
 
+from kpbench.errors import InvalidArgumentError
 from kpbench.observations.network import KeypointDetector
 
 
@@ -51,6 +52,6 @@ class OnnxDetector:
         """Keypoints (B, K, 2) and confidences (B, K) of uint8 ``frames`` (B, H, W, 3)."""
         if frames.dtype != np.uint8 or frames.shape[1:] != self.frame_shape:
             expected = ", ".join(map(str, self.frame_shape))
-            raise ValueError(f"expected uint8 frames (B, {expected}), got {frames.dtype} {frames.shape}")
+            raise InvalidArgumentError(f"expected uint8 frames (B, {expected}), got {frames.dtype} {frames.shape}")
         keypoints, confidence = self.session.run(None, {"frames": np.ascontiguousarray(frames)})
         return keypoints, confidence

@@ -1,4 +1,4 @@
-"""``kpbench train-bench``: PPO training env steps/s per task (the reference config), split into
+"""``kpbench bench train``: PPO training env steps/s per task (the reference config), split into
 rollout (env steps + policy actions) and update (PPO epochs) time, beside the same vector env
 stepped with random actions in the same run; on an idle machine and with another process holding
 one core, for each torch thread count of the update (how the config's ``threads`` were chosen)."""
@@ -16,6 +16,7 @@ from collections.abc import Iterator
 from tqdm import tqdm
 
 from kpbench import timing
+from kpbench.errors import InvalidArgumentError
 from kpbench.rl import config as configs
 
 # "busy": another process spins on one core throughout, as a user's second job would.
@@ -45,7 +46,7 @@ class Row:
 def load(name: str) -> Iterator[None]:
     """Runs the body under one of ``LOADS``."""
     if name not in LOADS:
-        raise ValueError(f"load {name!r} is not one of {LOADS}")
+        raise InvalidArgumentError(f"load {name!r} is not one of {LOADS}")
     spinner = subprocess.Popen([sys.executable, "-c", "while True: pass"]) if name != "idle" else None
     try:
         yield
