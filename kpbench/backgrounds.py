@@ -32,6 +32,7 @@ class TexturePool:
     size: int
 
     def texture_id(self, index: int) -> str:
+        """The id of pool entry ``index``, e.g. ``train-042``."""
         return f"{self.name}-{index:03d}"
 
 

@@ -36,6 +36,7 @@ PALETTE = np.array(
 
 
 def upscale(frame: np.ndarray, scale: int) -> np.ndarray:
+    """``frame`` enlarged ``scale`` times with nearest-neighbour pixels (itself when ``scale`` <= 1)."""
     return cv2.resize(frame, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST) if scale > 1 else frame
 
 
@@ -68,12 +69,14 @@ def grid(images: Sequence[np.ndarray], columns: int) -> np.ndarray:
 
 
 def save_png(path: str | os.PathLike, image: np.ndarray) -> None:
+    """Writes an RGB ``image`` as a PNG, whole or not at all."""
     with atomic_path(path) as temporary:
         if not cv2.imwrite(str(temporary), cv2.cvtColor(image, cv2.COLOR_RGB2BGR)):
             raise WriteError(f"could not write PNG {path}")
 
 
 def save_mp4(path: str | os.PathLike, frames: Sequence[np.ndarray], fps: int) -> None:
+    """Writes RGB ``frames`` as an MP4 at ``fps``, whole or not at all."""
     height, width = frames[0].shape[:2]
     with atomic_path(path) as temporary:
         writer = cv2.VideoWriter(str(temporary), cv2.VideoWriter_fourcc(*"mp4v"), fps, (width, height))

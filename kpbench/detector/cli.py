@@ -41,7 +41,7 @@ def _eval(args: argparse.Namespace) -> None:
     from kpbench.observations import weights
 
     splits = _splits(args.split)
-    detector, _ = weights.load(args.checkpoint)
+    detector, _ = weights.load(args.weights)
     path = resolve(args.dataset)
     splits = {name: resolve(dataset) for name, dataset in splits.items()}
     report = evaluate.quality(detector, path, splits, resolve(args.test_dataset) if args.test_dataset else None)
@@ -55,7 +55,7 @@ def _video(args: argparse.Namespace) -> None:
     from kpbench.detector import pictures
     from kpbench.observations import weights
 
-    detector, _ = weights.load(args.checkpoint)
+    detector, _ = weights.load(args.weights)
     episode = pictures.episode_frames(detector, args.task, steps=args.steps, seed=args.seed)
     media.save_mp4(args.out, episode.frames, episode.fps)
     print(f"wrote {args.out}")
@@ -87,7 +87,7 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
         "the mean-pose, random-init and PCA-20 controls, and on any other frames (--split: policy rollouts, "
         "held-out backgrounds); coverage of each true keypoint; jitter; held-out reconstruction loss.",
     )
-    p.add_argument("checkpoint", help="a trained detector's folder or detector.safetensors")
+    p.add_argument("weights", help="a trained detector's folder, or its detector.safetensors")
     p.add_argument("--dataset", required=True, help="catalogue name or .h5 file")
     p.add_argument(
         "--test-dataset",
@@ -111,7 +111,7 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
         help="an episode with the learned keypoints drawn on it",
         description="Random actions in TASK, the detector's keypoints on every frame, as MP4.",
     )
-    p.add_argument("checkpoint", help="a trained detector's folder or detector.safetensors")
+    p.add_argument("weights", help="a trained detector's folder, or its detector.safetensors")
     p.add_argument("--task", required=True, help="task id whose frames to show, e.g. walker-pixels")
     p.add_argument("--out", required=True, help="output FILE.mp4")
     p.add_argument("--steps", type=int, default=200)

@@ -34,7 +34,7 @@ STILL_QUANTILE, MOVING_QUANTILE = 0.25, 0.75
 
 @dataclasses.dataclass
 class Split:
-    frames: np.ndarray  # (N, 128, 128, 3) uint8
+    frames: np.ndarray  # (N, H, W, 3) uint8
     true: np.ndarray  # (N, J, 2) pixels
     episode: np.ndarray
     step: np.ndarray
@@ -45,6 +45,7 @@ class Split:
 
     @classmethod
     def load(cls, path, split: str) -> Split:
+        """The frames, true keypoints and episode layout of ``split`` of the dataset at ``path``."""
         frames = KeypointFrames(path, split)
         batch = frames.batch(np.arange(len(frames)))
         sources = frames.info()["sources"]
@@ -221,6 +222,7 @@ BAR = {"pca20": 0.5, "mean_pose": 0.25}
 
 
 def meets_bar(report: dict[str, Any]) -> bool:
+    """Whether the detector's error is within ``BAR`` of every control in ``report``."""
     errors = report["error_pct_of_width"]
     return all(errors["detector"] <= fraction * errors[control] for control, fraction in BAR.items())
 

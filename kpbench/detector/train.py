@@ -240,7 +240,8 @@ def _log_evaluation(detector, train_split, test_split, writer, step: int, sample
     subset = np.linspace(0, len(train_split.frames) - 1, min(2000, len(train_split.frames))).astype(int)
     learned_train, _ = evaluate.detect(detector, train_split.frames[subset])
     learned_test, _ = evaluate.detect(detector, test_split.frames)
-    error = evaluate.regression_error(learned_train, train_split.true[subset], learned_test, test_split.true, 128)
+    width = test_split.frames.shape[2]
+    error = evaluate.regression_error(learned_train, train_split.true[subset], learned_test, test_split.true, width)
     writer.add_scalar("test/keypoint_error_pct_of_width", float(error.mean()), step)
     writer.add_scalar("test/reconstruction_loss", evaluate.reconstruction_loss(detector, test_split), step)
     writer.add_image("test/keypoints", overlay_grid(detector, sample), step, dataformats="HWC")

@@ -39,6 +39,7 @@ class Row:
 
     @property
     def vs_env_only(self) -> float:
+        """Training steps/s as a fraction of the env-only steps/s: the share the update leaves."""
         return self.train_steps_per_s / self.env_only_steps_per_s
 
 

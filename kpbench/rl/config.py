@@ -113,4 +113,5 @@ def runner_config(config: dict[str, Any]) -> dict[str, Any]:
 
 
 def steps_per_update(config: dict[str, Any]) -> int:
+    """Env steps collected between two PPO updates: envs x steps per env."""
     return int(config["env"]["num_envs"]) * int(config["runner"]["num_steps_per_env"])

@@ -36,6 +36,7 @@ def run_episodes(envs, policy: Policy, seed: int) -> np.ndarray:
 
 
 def summary(returns: np.ndarray) -> dict[str, Any]:
+    """The returns (rounded), their mean and their standard deviation, for JSON."""
     return {
         "returns": [round(float(r), 3) for r in returns],
         "mean": float(np.mean(returns)),

@@ -104,6 +104,7 @@ def table(grouped: dict[tuple[str, str, str], list[dict]]) -> str:
 
 
 def plot(grouped: dict[tuple[str, str, str], list[dict]], path: str | os.PathLike) -> None:
+    """Writes the learning curves of ``grouped`` runs (mean and band over seeds) to ``path``."""
     import matplotlib
 
     matplotlib.use("Agg")

@@ -35,6 +35,7 @@ class Run:
     seed: int
 
     def folder(self, out: Path) -> Path:
+        """Where this run lives under ``out``: ``out/<task>/seed<S>``."""
         return out / self.task / f"seed{self.seed}"
 
 

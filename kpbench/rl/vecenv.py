@@ -78,4 +78,5 @@ class RslRlVecEnv(VecEnv):
         return self._observations, reward_tensor, torch.as_tensor(done, dtype=torch.long, device=self.device), extras
 
     def close(self) -> None:
+        """Closes the vector env (its workers and GL contexts)."""
         self.envs.close()

@@ -25,14 +25,17 @@ class Submission:
 
     @property
     def method(self) -> str:
+        """The submission's method name."""
         return self.data["method"]
 
     @property
     def is_reference(self) -> bool:
+        """Whether this submission is one of kpbench's reference baselines."""
         return bool(self.data.get("reference"))
 
     @property
     def software(self) -> dict[str, str | None]:
+        """The software versions the submission recorded (empty if none)."""
         return self.data.get("software") or {}
 
 
@@ -55,10 +58,12 @@ class Entry:
 
     @property
     def all_verified(self) -> bool:
+        """Whether every result of this entry was re-run and agreed with its claim."""
         return bool(self.verified) and all(v == "verified" for v in self.verified.values())
 
 
 def load(paths: list[Path]) -> tuple[list[Submission], list[Rejected]]:
+    """The valid submissions among ``paths``, and the rejected ones with their problems."""
     accepted, rejected = [], []
     for path in sorted(paths):
         try:

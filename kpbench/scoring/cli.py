@@ -66,6 +66,7 @@ def _reference(args: argparse.Namespace) -> None:
 
 
 def add_commands(commands) -> None:
+    """Adds ``score``, ``reference-submission`` and their options to the ``kpbench`` parser."""
     p = commands.add_parser(
         "score",
         help="validate and score submissions into the leaderboard",

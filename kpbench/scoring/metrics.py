@@ -22,6 +22,7 @@ OPTIMAL_SCORE = 100.0  # normalized: a return of 1000
 
 
 def normalize(returns) -> np.ndarray:
+    """Returns as normalized scores: return / 1000 x 100 (both tasks' episodes score at most 1000)."""
     return np.asarray(returns, dtype=float) / 1000.0 * 100.0
 
 
@@ -34,10 +35,12 @@ def iqm(scores: Scores) -> float:
 
 
 def mean(scores: Scores) -> float:
+    """The mean over tasks of each task's mean score."""
     return float(np.mean([np.mean(task) for task in scores]))
 
 
 def median(scores: Scores) -> float:
+    """The median over tasks of each task's mean score."""
     return float(np.median([np.mean(task) for task in scores]))
 
 

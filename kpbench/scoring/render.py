@@ -53,6 +53,7 @@ def _rows(entries: list[Entry]) -> list[list[str]]:
 
 
 def markdown(board: Board, rejected: list[Rejected], warnings: list[str] = ()) -> str:
+    """The board as the leaderboard's README.md."""
     lines = [
         "# kpbench leaderboard",
         "",
@@ -168,6 +169,7 @@ PAGE_SCRIPT = """document.querySelectorAll('table.board').forEach(function(t){
 
 
 def page(board: Board, rejected: list[Rejected], svgs: dict[str, list[str]], warnings: list[str] = ()) -> str:
+    """The board as a self-contained HTML page with its plots inline."""
     parts = [
         "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>kpbench leaderboard</title>",
         f"<style>{PAGE_STYLE}</style></head><body><h1>kpbench leaderboard</h1>",
@@ -205,6 +207,7 @@ def page(board: Board, rejected: list[Rejected], svgs: dict[str, list[str]], war
 
 
 def write(board: Board, rejected: list[Rejected], out: Path, warnings: list[str] = ()) -> list[Path]:
+    """Writes README.md, index.html and the plots into ``out``; returns the paths written."""
     svgs = plots(board, out / "plots")
     written = []
     pages = (("README.md", markdown(board, rejected, warnings)), ("index.html", page(board, rejected, svgs, warnings)))

@@ -58,18 +58,22 @@ class Track:
 
     @property
     def name(self) -> str:
+        """The track as people read it: observation · family · budget."""
         return f"{self.observation} · {self.family} · {self.budget}"
 
     @property
     def slug(self) -> str:
+        """The track as a file name: observation-family-budget."""
         return f"{self.observation}-{self.family}-{self.budget}"
 
 
 def budget_track(env_steps: int) -> str | None:
+    """The smallest budget track that ``env_steps`` fits in, or None if over every budget."""
     return next((name for name, limit in BUDGETS.items() if env_steps <= limit), None)
 
 
 def track_of(task: registry.TaskSpec, env_steps: int) -> Track:
+    """The leaderboard track of a result on ``task`` trained for ``env_steps``."""
     return Track(task.observation, FAMILIES[task.background], budget_track(env_steps) or "over budget")
 
 

@@ -68,6 +68,7 @@ def verify_result(submission: Submission, task_id: str, episodes: int) -> tuple[
 
 
 def load_cache(out: Path) -> dict:
+    """The verification results recorded in ``out`` (empty if none yet)."""
     path = out / VERIFICATION_FILE
     return json.loads(path.read_text()) if path.is_file() else {}
 
