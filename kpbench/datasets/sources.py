@@ -46,7 +46,7 @@ class RandomActions(Source):
     def episodes(self, env, rng, count, steps):
         for _ in range(count):
             _, info = env.reset(seed=int(rng.integers(2**31)))
-            yield list(_rollout(env, info, steps, lambda observation: rng.uniform(-1, 1, 6)))
+            yield list(_rollout(env, info, steps, lambda observation: rng.uniform(-1, 1, env.action_space.shape)))
 
 
 class RandomPoses(Source):
@@ -67,7 +67,7 @@ class RandomPoses(Source):
         if self.full_pitch:
             ranges["rooty"] = (-np.pi, np.pi)
         roots = {model.jnt_qposadr[model.name2id(j, "joint")]: r for j, r in ranges.items()}
-        zero = np.zeros(6, np.float32)
+        zero = np.zeros(env.action_space.shape, np.float32)
         for _ in range(count):
             _, info = env.reset(seed=int(rng.integers(2**31)))
             episode = []
@@ -117,7 +117,7 @@ class Policy(Source):
             observation, info = env.reset(seed=int(rng.integers(2**31)))
 
             def act(observation):
-                return np.clip(self._act(observation) + rng.normal(0, self.noise, 6), -1, 1)
+                return np.clip(self._act(observation) + rng.normal(0, self.noise, env.action_space.shape), -1, 1)
 
             yield list(_rollout(env, info, steps, act, observation))
 
@@ -125,7 +125,7 @@ class Policy(Source):
 def _rollout(env, info, steps, act, observation=None) -> Iterator[Frame]:
     reward = 0.0
     for t in range(steps):
-        action = act(observation) if t < steps - 1 else np.zeros(6)
+        action = act(observation) if t < steps - 1 else np.zeros(env.action_space.shape)
         yield _frame(env, info, np.asarray(action), reward)
         if t < steps - 1:
             observation, reward, terminated, truncated, info = env.step(action)
