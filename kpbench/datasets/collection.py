@@ -82,14 +82,42 @@ def _init_worker(counter) -> None:
         pass
 
 
+def _dims(env, task_id: str) -> schema.Dims:
+    """The sizes of ``task_id``'s files: its render settings', its model's and its robot's."""
+    render = registry.spec(task_id).render
+    (actions,) = env.action_space.shape
+    model = env.physics.model
+    return schema.Dims(render.height, render.width, env.robot.num_keypoints, model.nq, model.nv, actions)
+
+
+def _row(frame: sources.Frame, robot, episode: int, step: int, source_index: int) -> dict[str, object]:
+    """One frame's value of each field stored whole (the merge decides ``split``)."""
+    info, state = frame.info, frame.info["state"]
+    return {
+        "keypoints_2d": info["keypoints_2d"],
+        "keypoints_3d": info["keypoints_3d"],
+        "camera_matrix": frame.camera_matrix,
+        "qpos": state[: robot.velocity_slice.start],
+        "qvel": state[robot.velocity_slice],
+        "actions": frame.action,
+        "rewards": frame.reward,
+        "episode": episode,
+        "step": step,
+        "split": 0,
+        "source": source_index,
+        "texture": info["texture"].encode(),
+    }
+
+
 def _collect_shard(plan: Plan, shard: int, jobs: list[tuple[int, int]], path: str) -> str:
     env = make(plan.task_id)
-    robot = env.robot
     total = sum(n for _, n in jobs)
-    file = schema.create(path, total, robot.num_keypoints, env.physics.model.nq, env.physics.model.nv)
-    columns = {name: [] for name in schema.STATE_FIELDS}
+    file = schema.create(path, total, _dims(env, plan.task_id))
+    frames_field = schema.FIELDS["frames"]
+    columns = {name: [] for name, field in schema.FIELDS.items() if field.deflate is None}
     row, episode = 0, 0
-    frames_out = file["frames"]
+    frames_out = file[frames_field.name]
+    origin = (0,) * len(frames_field.shape)
     with file:
         for source_index, count in jobs:
             source = sources.parse(plan.sources[source_index], plan.noise)
@@ -99,35 +127,24 @@ def _collect_shard(plan: Plan, shard: int, jobs: list[tuple[int, int]], path: st
             for length in lengths:
                 (frames,) = source.episodes(env, rng, 1, length)
                 for step, frame in enumerate(frames):
+                    if frame.frame.shape != frames_out.shape[1:]:  # a direct chunk write would not notice
+                        raise RuntimeError(
+                            f"{plan.task_id}: frame of shape {frame.frame.shape}, not {frames_out.shape[1:]}"
+                        )
                     # Deflated here and written as the chunk itself: h5py's per-write overhead
                     # and chunk cache cost more than the compression.
-                    chunk = zlib.compress(np.ascontiguousarray(frame.frame).tobytes(), schema.FRAME_COMPRESSION[1])
-                    frames_out.id.write_direct_chunk((row, 0, 0, 0), chunk)
-                    info = frame.info
-                    state = info["state"]
-                    values = {
-                        "keypoints_2d": info["keypoints_2d"],
-                        "keypoints_3d": info["keypoints_3d"],
-                        "camera_matrix": frame.camera_matrix,
-                        "qpos": state[: robot.velocity_slice.start],
-                        "qvel": state[robot.velocity_slice],
-                        "actions": frame.action,
-                        "rewards": frame.reward,
-                        "episode": episode,
-                        "step": step,
-                        "split": 0,
-                        "source": source_index,
-                        "texture": info["texture"].encode(),
-                    }
-                    for name, value in values.items():
-                        columns[name].append(value)
+                    chunk = zlib.compress(np.ascontiguousarray(frame.frame).tobytes(), frames_field.deflate)
+                    frames_out.id.write_direct_chunk((row, *origin), chunk)
+                    values = _row(frame, env.robot, episode, step, source_index)
+                    for name, column in columns.items():
+                        column.append(values[name])
                     row += 1
                     if _progress is not None:
                         with _progress.get_lock():
                             _progress.value += 1
                 episode += 1
-        for name, values in columns.items():
-            file[name][...] = np.asarray(values, dtype=file[name].dtype)
+        for name, column in columns.items():
+            file[name][...] = np.asarray(column, dtype=file[name].dtype)
     env.close()
     return path
 
@@ -137,22 +154,17 @@ def _merge(plan: Plan, shard_paths: list[str], out: Path) -> None:
     shards = [h5py.File(p, "r") for p in shard_paths]
     try:
         total = sum(s["frames"].shape[0] for s in shards)
-        k, nq, nv = shards[0]["keypoints_2d"].shape[1], shards[0]["qpos"].shape[1], shards[0]["qvel"].shape[1]
-        arrays = {name: np.concatenate([s[name][()] for s in shards]) for name in schema.STATE_FIELDS}
+        chunked = [name for name, field in schema.FIELDS.items() if field.deflate is not None]
+        arrays = {name: np.concatenate([s[name][()] for s in shards]) for name in schema.FIELDS if name not in chunked}
         offsets = np.cumsum([0] + [int(s["episode"][-1]) + 1 for s in shards[:-1]])
         arrays["episode"] = np.concatenate([s["episode"][()] + o for s, o in zip(shards, offsets)]).astype(np.int32)
         test = _test_episodes(arrays["episode"], arrays["source"], plan.seed)
         arrays["split"] = np.isin(arrays["episode"], test).astype(np.uint8)
-        with schema.create(out, total, k, nq, nv) as file:
-            row = 0
-            for shard in shards:
-                frames = shard["frames"]
-                for i in range(frames.shape[0]):  # compressed chunks copied as they are
-                    mask, chunk = frames.id.read_direct_chunk((i, 0, 0, 0))
-                    file["frames"].id.write_direct_chunk((row, 0, 0, 0), chunk, mask)
-                    row += 1
-            for name in schema.STATE_FIELDS:
-                file[name][...] = arrays[name]
+        with schema.create(out, total, schema.file_dims(shards[0], shard_paths[0])) as file:
+            for name in chunked:
+                _copy_chunks([shard[name] for shard in shards], file[name])
+            for name, array in arrays.items():
+                file[name][...] = array
             env = make(plan.task_id)
             schema.write_attributes(
                 file,
@@ -181,6 +193,17 @@ def _merge(plan: Plan, shard_paths: list[str], out: Path) -> None:
     finally:
         for shard in shards:
             shard.close()
+
+
+def _copy_chunks(parts: list[h5py.Dataset], out: h5py.Dataset) -> None:
+    """Copies the one-row chunks of ``parts``, one after the other, into ``out`` as they are
+    (compressed)."""
+    row, origin = 0, (0,) * (len(out.shape) - 1)
+    for part in parts:
+        for i in range(part.shape[0]):
+            mask, chunk = part.id.read_direct_chunk((i, *origin))
+            out.id.write_direct_chunk((row, *origin), chunk, mask)
+            row += 1
 
 
 def _test_episodes(episodes: np.ndarray, source: np.ndarray, seed: int) -> np.ndarray:

@@ -19,18 +19,10 @@ import numpy as np
 from kpbench.datasets import schema
 from kpbench.datasets.schema import DatasetError
 
-ITEM_FIELDS = (
-    "keypoints_2d",
-    "keypoints_3d",
-    "camera_matrix",
-    "qpos",
-    "qvel",
-    "actions",
-    "rewards",
-    "episode",
-    "step",
-    "source",
-)
+# The fields of each item read whole, once; the frames (one deflated chunk a row) are read per
+# item, under their own item key.
+ITEM_FIELDS = tuple(name for name, field in schema.FIELDS.items() if field.item and field.deflate is None)
+FRAME_KEY = schema.FIELDS["frames"].item
 
 
 class KeypointFrames:
@@ -51,7 +43,7 @@ class KeypointFrames:
             self.rows = rows
             self._columns = {name: file[name][()][rows] for name in ITEM_FIELDS}
             frames = file["frames"]
-            self._frame_shape = frames.shape[1:]
+            self._frame_shape = frames.shape[1:]  # the file's own frame size
             if frames.compression != "gzip" or frames.chunks != (1, *self._frame_shape):
                 raise DatasetError(f"{self.path}: frames are not stored one deflated frame per chunk")
             self._offsets = np.zeros(frames.shape[0], np.int64)
@@ -94,14 +86,14 @@ class KeypointFrames:
             raise IndexError(f"index {index} out of range for {len(self)} frames")
         index = index % len(self)
         item = {name: self._columns[name][index] for name in ITEM_FIELDS}
-        item["frame"] = self.frame(index)
+        item[FRAME_KEY] = self.frame(index)
         return item
 
     def batch(self, indices: np.ndarray) -> dict[str, np.ndarray]:
         """Stacked fields of ``indices`` (positions in this split), frames included."""
         indices = np.asarray(indices)
         out = {name: self._columns[name][indices] for name in ITEM_FIELDS}
-        out["frame"] = (
+        out[FRAME_KEY] = (
             np.stack([self.frame(int(i)) for i in indices])
             if len(indices)
             else np.empty((0, *self._frame_shape), np.uint8)

@@ -18,8 +18,9 @@ from kpbench.env import make
 def on_background(
     info: dict, qpos: np.ndarray, qvel: np.ndarray, background: str = "black", progress: bool = True
 ) -> np.ndarray:
-    """(N, 128, 128, 3) uint8: the states (``qpos``, ``qvel``) of a dataset whose attributes are
-    ``info`` (``KeypointFrames.info()``), drawn on ``background`` with the dataset's render settings."""
+    """(N, H, W, 3) uint8, H x W the dataset's render size: the states (``qpos``, ``qvel``) of a
+    dataset whose attributes are ``info`` (``KeypointFrames.info()``), drawn on ``background`` with
+    the dataset's render settings."""
     task = registry.spec(f"{info['domain']}-pixels-{background}")
     if dataclasses.asdict(task.render) != info["render_settings"]:
         raise DatasetError(

@@ -1,27 +1,21 @@
 """The HDF5 layout of a kpbench keypoint dataset (schema version 1), and its checks.
 
-One row per frame, all datasets flat over frames (N):
-
-    frames         (N, 128, 128, 3) uint8   one frame per chunk, deflate (zlib) level 1
-    keypoints_2d   (N, K, 2) float32        pixel (x, y) of the true keypoints in the frame
-    keypoints_3d   (N, K, 3) float32        the same points in the camera frame
-    camera_matrix  (N, 3, 4) float32        pixel = (u / s, v / s) of matrix @ [x, y, z, 1] (world)
-    qpos (N, nq), qvel (N, nv) float64      the physics state of the frame
-    actions        (N, 6) float32           the action applied after the frame (0 where none)
-    rewards        (N,) float32             reward of the step that led to the frame (0 at a start)
-    episode, step  (N,) int32               episode index and step within it
-    split          (N,) uint8               0 train, 1 test; whole episodes go to one side
-    source         (N,) uint8               index into the ``sources`` attribute
-    texture        (N,) S16                 background texture id of the frame
-
-File attributes: see ``ATTRIBUTES``. Frames are written with HDF5 object times off, so that the
-same collection gives the same bytes.
+One row per frame, every dataset flat over the N frames. ``FIELDS`` (the datasets) and
+``FILE_ATTRIBUTES`` are the one description of the layout: they drive ``create``, what collection
+writes, what the reader yields per item, ``check`` and ``state_sha256``; ``describe()`` renders
+them as the schema tables of docs/datasets.md (a test keeps the two equal). Sizes are never
+assumed: a collection takes them from its task (``Dims``), a reader from the file's own shapes
+(``file_dims``). Everything is written with HDF5 object times off, so that the same collection
+gives the same bytes.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
+import types
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -31,53 +25,178 @@ import numpy as np
 from kpbench.errors import KpbenchError
 
 SCHEMA_VERSION = 1
-FRAME_COMPRESSION = ("gzip", 1)  # level 1: 5% larger than level 4 here, and 1.6x faster to write
 SPLITS = {"train": 0, "test": 1}
 
-# name: (per-frame shape given K, nq, nv; dtype)
-FIELDS = {
-    "frames": (lambda k, nq, nv: (128, 128, 3), np.uint8),
-    "keypoints_2d": (lambda k, nq, nv: (k, 2), np.float32),
-    "keypoints_3d": (lambda k, nq, nv: (k, 3), np.float32),
-    "camera_matrix": (lambda k, nq, nv: (3, 4), np.float32),
-    "qpos": (lambda k, nq, nv: (nq,), np.float64),
-    "qvel": (lambda k, nq, nv: (nv,), np.float64),
-    "actions": (lambda k, nq, nv: (6,), np.float32),
-    "rewards": (lambda k, nq, nv: (), np.float32),
-    "episode": (lambda k, nq, nv: (), np.int32),
-    "step": (lambda k, nq, nv: (), np.int32),
-    "split": (lambda k, nq, nv: (), np.uint8),
-    "source": (lambda k, nq, nv: (), np.uint8),
-    "texture": (lambda k, nq, nv: (), "S16"),
-}
-STATE_FIELDS = tuple(name for name in FIELDS if name != "frames")
 
-ATTRIBUTES = (
-    "schema_version",
-    "kpbench_version",
-    "task_id",
-    "task_version",
-    "domain",
-    "background",
-    "render_settings",
-    "camera_intrinsic",
-    "keypoint_names",
-    "sources",
-    "seed",
-    "frames",
-    "episodes",
-    "test_episodes",
-    "command",
-    "plan",
-    "state_sha256",
+@dataclasses.dataclass(frozen=True)
+class Dims:
+    """The sizes that the per-frame shapes of ``FIELDS`` are made of."""
+
+    height: int  # H: frame rows, the task's render height
+    width: int  # W: frame columns, the task's render width
+    keypoints: int  # K
+    nq: int
+    nv: int
+    actions: int  # A: the action size
+
+
+# The names of Dims' sizes in the docs' shapes.
+SYMBOLS = {"height": "H", "width": "W", "keypoints": "K", "nq": "nq", "nv": "nv", "actions": "A"}
+
+
+@dataclasses.dataclass(frozen=True)
+class Field:
+    """One dataset of the file: a row of ``shape`` (sizes as ``Dims`` names or numbers) per frame."""
+
+    name: str
+    shape: tuple[str | int, ...]
+    dtype: str
+    meaning: str
+    item: str | None = ""  # the key of reader items that carries it (default: its name); None: none
+    state: bool = True  # covered by state_sha256: false only where the GL driver decides the bytes
+    deflate: int | None = None  # zlib level, one row per chunk; None: contiguous and uncompressed
+
+    def __post_init__(self) -> None:
+        if self.item == "":
+            object.__setattr__(self, "item", self.name)
+
+    def row_shape(self, dims: Dims) -> tuple[int, ...]:
+        """The shape of one frame's row, for a file of sizes ``dims``."""
+        return tuple(getattr(dims, size) if isinstance(size, str) else size for size in self.shape)
+
+    def shape_text(self) -> str:
+        """The docs' form of the shape, ``(N, K, 2)``."""
+        sizes = ["N", *(SYMBOLS[size] if isinstance(size, str) else str(size) for size in self.shape)]
+        return f"({', '.join(sizes)}{',' if len(sizes) == 1 else ''})"
+
+
+def _by_name(*records: Any) -> Mapping[str, Any]:
+    return types.MappingProxyType({record.name: record for record in records})
+
+
+# The order is the order of creation and of writing, which places every dataset in the file:
+# changing it changes the bytes.
+FIELDS: Mapping[str, Field] = _by_name(
+    Field(
+        "frames",
+        ("height", "width", 3),
+        "uint8",
+        "RGB frame; one frame per chunk, deflate (zlib) level 1",
+        item="frame",
+        state=False,
+        deflate=1,  # 5% larger than level 4 here, and 1.6x faster to write
+    ),
+    Field("keypoints_2d", ("keypoints", 2), "float32", "pixel (x, y) of the true keypoints in the frame"),
+    Field(
+        "keypoints_3d",
+        ("keypoints", 3),
+        "float32",
+        "the same points in the camera frame (x right, y up, looking along -z)",
+    ),
+    Field(
+        "camera_matrix",
+        (3, 4),
+        "float32",
+        "world → pixel: (u / s, v / s) of `matrix @ [x, y, z, 1]` (the camera tracks the robot)",
+    ),
+    Field(
+        "qpos",
+        ("nq",),
+        "float64",
+        "the physics positions; `env.restore(concat(qpos, qvel), texture)` redraws the frame",
+    ),
+    Field("qvel", ("nv",), "float64", "the physics velocities"),
+    Field(
+        "actions",
+        ("actions",),
+        "float32",
+        "the action applied after the frame (zeros where none: last frame of an episode, poses)",
+    ),
+    Field("rewards", (), "float32", "the reward of the step that led to the frame (0 at an episode's start)"),
+    Field("episode", (), "int32", "episode index"),
+    Field("step", (), "int32", "step within the episode"),
+    Field(
+        "split",
+        (),
+        "uint8",
+        "0 train, 1 test: whole episodes, about 10% of each source's, to one side",
+        item=None,
+    ),
+    Field("source", (), "uint8", "index into the `sources` attribute"),
+    Field(
+        "texture",
+        (),
+        "S16",
+        "background texture id (`train-042`) or the background's name",
+        item=None,
+    ),
 )
-# Written by every collection, absent from files made before they were introduced.
-OPTIONAL_ATTRIBUTES = ("software",)  # the versions that made it (kpbench.software)
-JSON_ATTRIBUTES = ("render_settings", "plan", "software")
+STATE_FIELDS = tuple(name for name, field in FIELDS.items() if field.state)
+
+
+@dataclasses.dataclass(frozen=True)
+class Attribute:
+    """One attribute of the file."""
+
+    name: str
+    meaning: str
+    as_json: bool = False  # stored as a JSON string
+    required: bool = True  # false: written by every collection, absent from files made before it
+
+
+# The order is the order of writing, which places them in the file.
+FILE_ATTRIBUTES: Mapping[str, Attribute] = _by_name(
+    Attribute("schema_version", f"the version of this layout ({SCHEMA_VERSION})"),
+    Attribute("kpbench_version", "the kpbench that collected it"),
+    Attribute("task_id", "the versioned task id"),
+    Attribute("task_version", "the task's version"),
+    Attribute("domain", "the task's domain (`cheetah`, `walker`)"),
+    Attribute("background", "the task's background"),
+    Attribute("render_settings", "the task's render settings", as_json=True),
+    Attribute("camera_intrinsic", "the camera's 3x3 intrinsic matrix"),
+    Attribute("keypoint_names", "the names of the K keypoints"),
+    Attribute("sources", "where the frames came from, in the order of the `source` dataset"),
+    Attribute("seed", "the collection's seed"),
+    Attribute("frames", "the number of frames, N"),
+    Attribute("episodes", "the number of episodes"),
+    Attribute("test_episodes", "the episodes of the test split"),
+    Attribute("command", "the collect command that reproduces the file"),
+    Attribute("plan", "the collection's `Plan`, which `command` spells out", as_json=True),
+    Attribute("state_sha256", "a sha256 over every dataset but `frames`"),
+    Attribute(
+        "software",
+        "the kpbench, mujoco, dm_control, gymnasium, torch, rsl-rl-lib and onnxruntime versions that "
+        "collected it; files made before it was introduced lack it and still read",
+        as_json=True,
+        required=False,
+    ),
+)
+ATTRIBUTES = tuple(name for name, attribute in FILE_ATTRIBUTES.items() if attribute.required)
+OPTIONAL_ATTRIBUTES = tuple(name for name, attribute in FILE_ATTRIBUTES.items() if not attribute.required)
+JSON_ATTRIBUTES = tuple(name for name, attribute in FILE_ATTRIBUTES.items() if attribute.as_json)
 
 
 class DatasetError(KpbenchError):
     """A dataset file that is missing, incomplete, corrupted or of another schema."""
+
+
+def describe() -> str:
+    """The schema as the Markdown tables of docs/datasets.md: datasets, sizes, attributes."""
+    lines = ["| dataset | shape, dtype | meaning |", "|---|---|---|"]
+    lines += [f"| `{f.name}` | {f.shape_text()} {f.dtype} | {f.meaning} |" for f in FIELDS.values()]
+    lines += [
+        "",
+        "H x W is the task's render size, K its number of keypoints, nq and nv the sizes of its",
+        "physics state, A its action size; a reader takes them from the file's shapes.",
+        "",
+        "| attribute | meaning |",
+        "|---|---|",
+    ]
+    for attribute in FILE_ATTRIBUTES.values():
+        notes = [note for note, on in (("JSON", attribute.as_json), ("optional", not attribute.required)) if on]
+        suffix = f" ({', '.join(notes)})" if notes else ""
+        lines.append(f"| `{attribute.name}` | {attribute.meaning}{suffix} |")
+    return "\n".join(lines) + "\n"
 
 
 def state_digest(arrays: dict[str, np.ndarray]) -> str:
@@ -91,29 +210,48 @@ def state_digest(arrays: dict[str, np.ndarray]) -> str:
     return digest.hexdigest()
 
 
-def create(path: str | Path, frames: int, k: int, nq: int, nv: int) -> h5py.File:
-    """Creates an empty file of the schema for ``frames`` frames (attributes come later)."""
+def create(path: str | Path, frames: int, dims: Dims) -> h5py.File:
+    """A new file, open for writing, with every dataset of ``FIELDS`` for ``frames`` frames of
+    sizes ``dims``, all empty (attributes come later)."""
     file = h5py.File(path, "w")
-    for name, (shape, dtype) in FIELDS.items():
+    for field in FIELDS.values():
+        shape = (frames, *field.row_shape(dims))
         options: dict[str, Any] = {"track_times": False}
-        if name == "frames":
-            options.update(
-                chunks=(1, 128, 128, 3), compression=FRAME_COMPRESSION[0], compression_opts=FRAME_COMPRESSION[1]
-            )
-        file.create_dataset(name, shape=(frames, *shape(k, nq, nv)), dtype=dtype, **options)
+        if field.deflate is not None:
+            options.update(chunks=(1, *shape[1:]), compression="gzip", compression_opts=field.deflate)
+        file.create_dataset(field.name, shape=shape, dtype=field.dtype, **options)
     return file
 
 
+def file_dims(file: h5py.File, path: str | Path) -> Dims:
+    """The sizes of ``file``, read from its datasets' shapes; DatasetError where the shapes do
+    not fit ``FIELDS`` or two of them disagree on a size."""
+    sizes: dict[str, int] = {}
+    for field in FIELDS.values():
+        row = file[field.name].shape[1:]
+        if len(row) != len(field.shape):
+            raise DatasetError(f"{path}: field {field.name} has rows of shape {row}, not {field.shape_text()}")
+        for size, actual in zip(field.shape, row):
+            expected = sizes.setdefault(size, actual) if isinstance(size, str) else size
+            if actual != expected:
+                raise DatasetError(f"{path}: field {field.name} has rows of shape {row}, not {field.shape_text()}")
+    return Dims(**sizes)
+
+
 def write_attributes(file: h5py.File, attributes: dict[str, Any]) -> None:
+    """Writes ``attributes`` (every required one of ``FILE_ATTRIBUTES``, JSON ones as dicts) to
+    ``file``; returns nothing, raises ValueError where one is missing."""
     missing = set(ATTRIBUTES) - set(attributes)
     if missing:
         raise ValueError(f"dataset attributes missing: {sorted(missing)}")
-    for name in (*ATTRIBUTES, *(a for a in OPTIONAL_ATTRIBUTES if a in attributes)):
-        value = attributes[name]
-        file.attrs[name] = json.dumps(value) if isinstance(value, dict) else value
+    for name, attribute in FILE_ATTRIBUTES.items():
+        if name in attributes:
+            value = attributes[name]
+            file.attrs[name] = json.dumps(value) if attribute.as_json else value
 
 
 def read_attributes(file: h5py.File) -> dict[str, Any]:
+    """Every attribute of ``file`` as plain Python values (lists, str, int), JSON ones parsed."""
     info: dict[str, Any] = {}
     for name, value in file.attrs.items():
         if isinstance(value, np.ndarray):
@@ -127,8 +265,8 @@ def read_attributes(file: h5py.File) -> dict[str, Any]:
 
 
 def open_checked(path: str | Path) -> h5py.File:
-    """Opens a dataset for reading and checks its schema; every failure is one DatasetError line
-    that names the file and the problem."""
+    """Opens a dataset for reading and checks its schema; returns the open file. Every failure is
+    one DatasetError line that names the file and the problem."""
     path = Path(path)
     if not path.is_file():
         raise DatasetError(f"{path}: no such dataset file")
@@ -148,6 +286,9 @@ def open_checked(path: str | Path) -> h5py.File:
 
 
 def check(file: h5py.File, path: str | Path) -> None:
+    """Checks that ``file`` holds this schema: its version, every required attribute, and every
+    field of ``FIELDS`` with its dtype, ``frames`` rows and shapes of one set of sizes. Returns
+    nothing; raises DatasetError on the first problem."""
     version = file.attrs.get("schema_version")
     if version is None:
         raise DatasetError(f"{path}: not a kpbench dataset (no schema_version attribute)")
@@ -164,11 +305,16 @@ def check(file: h5py.File, path: str | Path) -> None:
     wrong = [name for name in FIELDS if file[name].shape[:1] != (frames,)]
     if wrong:
         raise DatasetError(f"{path}: fields {wrong} do not hold {frames} frames")
+    wrong = [name for name, field in FIELDS.items() if file[name].dtype != np.dtype(field.dtype)]
+    if wrong:
+        raise DatasetError(f"{path}: fields {wrong} are not of the schema's dtypes")
+    file_dims(file, path)
 
 
 def verify_state(file: h5py.File, path: str | Path) -> None:
     """Recomputes the state digest: catches corruption outside the frames (the frames' own
-    deflate streams carry checksums that every read verifies)."""
+    deflate streams carry checksums that every read verifies). Returns nothing; raises
+    DatasetError on a mismatch."""
     try:
         arrays = {name: file[name][()] for name in STATE_FIELDS}
     except OSError as error:
@@ -178,6 +324,7 @@ def verify_state(file: h5py.File, path: str | Path) -> None:
 
 
 def file_sha256(path: str | Path, chunk: int = 1 << 20) -> str:
+    """The sha256 of the file's bytes, in hex."""
     digest = hashlib.sha256()
     with open(path, "rb") as handle:
         while block := handle.read(chunk):

@@ -11,9 +11,9 @@ from kpbench.datasets.reader import KeypointFrames
 
 
 class KeypointDataset(torch.utils.data.Dataset):
-    """A map-style Dataset of dicts: ``frame`` (128, 128, 3) uint8 and the per-frame fields
-    (keypoints, state, action...). Safe under a DataLoader with ``num_workers > 0``: each worker
-    opens its own HDF5 handle."""
+    """A map-style Dataset of dicts, as ``KeypointFrames`` yields them: ``frame`` (H, W, 3) uint8
+    and the per-frame fields (keypoints, state, action...). Safe under a DataLoader with
+    ``num_workers > 0``: each worker opens its own HDF5 handle."""
 
     def __init__(self, frames: KeypointFrames) -> None:
         self.frames = frames

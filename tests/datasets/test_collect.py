@@ -174,3 +174,13 @@ def test_full_pitch_poses_turn_the_robot_upside_down_too(tmp_path):
     )
     pitch = batch["qpos"][:, 2]  # cheetah's rooty; plain "pose" keeps it within +-0.5 rad
     assert pitch.min() < -2.5 and pitch.max() > 2.5 and (np.abs(pitch) <= np.pi + 1e-9).all()
+
+
+def test_a_collection_takes_its_sizes_from_the_task(small_dataset, make_env):
+    env = make_env(SMALL.task_id)
+    render, model = kpbench.registry.spec(SMALL.task_id).render, env.physics.model
+    with schema.open_checked(small_dataset) as file:
+        dims = schema.file_dims(file, small_dataset)
+    assert dims == schema.Dims(
+        render.height, render.width, env.robot.num_keypoints, model.nq, model.nv, env.action_space.shape[0]
+    )

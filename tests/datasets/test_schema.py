@@ -1,5 +1,6 @@
 import subprocess
 import sys
+from pathlib import Path
 
 import h5py
 import numpy as np
@@ -76,3 +77,137 @@ def test_cli_errors_are_one_line_and_exit_2(dataset_copy):
     )
     assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1
     assert "not a complete HDF5 file" in result.stderr and "Traceback" not in result.stderr
+
+
+def test_the_field_table_is_schema_version_1():
+    """What every file of this version holds: a change here changes the files, so it must come
+    with a new SCHEMA_VERSION."""
+    fields = [(f.name, f.shape, f.dtype, f.item, f.state, f.deflate) for f in schema.FIELDS.values()]
+    assert fields == [
+        ("frames", ("height", "width", 3), "uint8", "frame", False, 1),
+        ("keypoints_2d", ("keypoints", 2), "float32", "keypoints_2d", True, None),
+        ("keypoints_3d", ("keypoints", 3), "float32", "keypoints_3d", True, None),
+        ("camera_matrix", (3, 4), "float32", "camera_matrix", True, None),
+        ("qpos", ("nq",), "float64", "qpos", True, None),
+        ("qvel", ("nv",), "float64", "qvel", True, None),
+        ("actions", ("actions",), "float32", "actions", True, None),
+        ("rewards", (), "float32", "rewards", True, None),
+        ("episode", (), "int32", "episode", True, None),
+        ("step", (), "int32", "step", True, None),
+        ("split", (), "uint8", None, True, None),
+        ("source", (), "uint8", "source", True, None),
+        ("texture", (), "S16", None, True, None),
+    ]
+    assert schema.STATE_FIELDS == tuple(name for name in schema.FIELDS if name != "frames")
+    attributes = [(a.name, a.as_json, a.required) for a in schema.FILE_ATTRIBUTES.values()]
+    assert attributes == [
+        *((name, name in ("render_settings", "plan"), True) for name in schema.ATTRIBUTES),
+        ("software", True, False),
+    ]
+    assert schema.ATTRIBUTES == (
+        "schema_version",
+        "kpbench_version",
+        "task_id",
+        "task_version",
+        "domain",
+        "background",
+        "render_settings",
+        "camera_intrinsic",
+        "keypoint_names",
+        "sources",
+        "seed",
+        "frames",
+        "episodes",
+        "test_episodes",
+        "command",
+        "plan",
+        "state_sha256",
+    )
+
+
+def test_the_docs_schema_tables_are_the_field_table():
+    docs = (Path(__file__).parents[2] / "docs" / "datasets.md").read_text()
+    assert schema.describe() in docs
+
+
+OTHER_SIZE = schema.Dims(height=48, width=64, keypoints=3, nq=5, nv=4, actions=2)
+
+
+def test_create_makes_exactly_the_fields_of_the_table(tmp_path):
+    with schema.create(tmp_path / "empty.h5", 7, OTHER_SIZE) as file:
+        assert set(file) == set(schema.FIELDS)
+        for name, field in schema.FIELDS.items():
+            dataset = file[name]
+            assert dataset.shape == (7, *field.row_shape(OTHER_SIZE)) and dataset.dtype == np.dtype(field.dtype)
+            if field.deflate is None:
+                assert dataset.chunks is None and dataset.compression is None
+            else:
+                assert dataset.chunks == (1, *dataset.shape[1:]) and dataset.compression == "gzip"
+                assert dataset.compression_opts == field.deflate
+        assert file["frames"].shape == (7, 48, 64, 3) and file["actions"].shape == (7, 2)
+        assert schema.file_dims(file, "empty.h5") == OTHER_SIZE
+
+
+def _write_synthetic(path: Path, dims: schema.Dims, frames: int = 6) -> dict[str, np.ndarray]:
+    """A complete file of sizes ``dims`` with arbitrary contents; returns what it holds."""
+    rng = np.random.default_rng(0)
+    arrays = {
+        name: rng.integers(0, 250, (frames, *field.row_shape(dims))).astype(field.dtype)
+        for name, field in schema.FIELDS.items()
+    }
+    arrays["split"] = (np.arange(frames) >= frames // 2).astype(np.uint8)
+    attributes = {name: "x" for name in schema.ATTRIBUTES}
+    attributes.update({name: {} for name in schema.JSON_ATTRIBUTES})
+    attributes.update(
+        schema_version=schema.SCHEMA_VERSION,
+        frames=frames,
+        sources=["random"],
+        test_episodes=np.array([1]),
+        state_sha256=schema.state_digest(arrays),
+    )
+    with schema.create(path, frames, dims) as file:
+        for name, array in arrays.items():
+            file[name][...] = array
+        schema.write_attributes(file, attributes)
+    return arrays
+
+
+def test_a_file_of_another_frame_size_reads_and_verifies(tmp_path):
+    path = tmp_path / "other-size.h5"
+    arrays = _write_synthetic(path, OTHER_SIZE)
+    assert datasets.verify(path)["frames"] == 6
+    frames = datasets.load(path, split="all", kind="numpy")
+    for i in range(len(frames)):
+        item = frames[i]
+        assert item["frame"].shape == (48, 64, 3)
+        for name, field in schema.FIELDS.items():
+            if field.item:
+                np.testing.assert_array_equal(item[field.item], arrays[name][i])
+    test = datasets.load(path, split="test", kind="numpy")
+    np.testing.assert_array_equal(test.batch(np.arange(3))["frame"], arrays["frames"][3:])
+    assert test.batch(np.array([], int))["frame"].shape == (0, 48, 64, 3)
+
+
+def test_the_reader_yields_exactly_the_tables_item_fields(small_dataset):
+    frames = datasets.load(small_dataset, split="all", kind="numpy")
+    keys = {field.item for field in schema.FIELDS.values() if field.item}
+    assert set(frames[0]) == keys and set(frames.batch(np.arange(2))) == keys
+    for name, field in schema.FIELDS.items():
+        if field.item:
+            assert frames[0][field.item].dtype == np.dtype(field.dtype), name
+
+
+def test_fields_of_disagreeing_sizes_or_other_dtypes_are_refused(tmp_path):
+    path = tmp_path / "bad.h5"
+    _write_synthetic(path, OTHER_SIZE)
+    with h5py.File(path, "a") as file:
+        del file["keypoints_3d"]
+        file["keypoints_3d"] = np.zeros((6, 4, 3), np.float32)  # K 4, where keypoints_2d says 3
+    with pytest.raises(DatasetError, match=r"field keypoints_3d has rows of shape \(4, 3\), not \(N, K, 3\)"):
+        datasets.verify(path)
+    _write_synthetic(path, OTHER_SIZE)
+    with h5py.File(path, "a") as file:
+        del file["qvel"]
+        file["qvel"] = np.zeros((6, 4), np.float32)
+    with pytest.raises(DatasetError, match=r"fields \['qvel'\] are not of the schema's dtypes"):
+        datasets.load(path, kind="numpy")
