@@ -8,6 +8,7 @@
 
 from __future__ import annotations
 
+import logging
 import os
 from pathlib import Path
 from typing import Any
@@ -16,7 +17,12 @@ from kpbench.datasets import catalogue, download, schema
 from kpbench.datasets.collection import Plan, collect
 from kpbench.datasets.reader import KeypointFrames
 from kpbench.datasets.schema import DatasetError
-from kpbench.fileio import remove_stale_temporaries
+from kpbench.errors import InvalidArgumentError
+from kpbench.fileio import file_sha256, remove_stale_temporaries
+
+# Notices of long operations (a corrupted cache, a local build, stale temporaries) go to stderr
+# through logging, where the CLI shows them and a library user may silence them.
+LOG = logging.getLogger(__name__)
 
 __all__ = ["DatasetError", "KeypointFrames", "Plan", "collect", "get", "load", "publish", "resolve", "verify"]
 
@@ -47,7 +53,7 @@ def load(name_or_path: str | os.PathLike, split: str = "train", kind: str = "tor
     if kind == "numpy":
         return frames
     if kind != "torch":
-        raise ValueError(f"kind {kind!r} is not 'torch' or 'numpy'")
+        raise InvalidArgumentError(f"kind {kind!r} is not 'torch' or 'numpy'")
     from kpbench.datasets.torch_dataset import KeypointDataset
 
     return KeypointDataset(frames)
@@ -71,9 +77,9 @@ def get(name: str, generate: bool = False, progress: bool = True, catalogue_path
     final = catalogue.cache_path(name)
     remove_stale_temporaries(final)
     if final.exists():
-        if schema.file_sha256(final) == entry.sha256 or _local_build_is_sound(final, entry):
+        if file_sha256(final) == entry.sha256 or _local_build_is_sound(final, entry):
             return final
-        print(f"{final}: corrupted (checksum and contents do not match the catalogue); fetching it again")
+        LOG.warning("%s: corrupted (checksum and contents do not match the catalogue); fetching it again", final)
         final.unlink()
     mirror = os.environ.get("KPBENCH_DATA_URL")
     urls = ([f"{mirror.rstrip('/')}/{name}.h5"] if mirror else []) + list(entry.urls)
@@ -85,7 +91,7 @@ def get(name: str, generate: bool = False, progress: bool = True, catalogue_path
                 f"{error}; regenerate it locally with: kpbench data get {name} --generate "
                 f"(runs `{entry.collect_command}`)"
             ) from None
-        print(f"{error}; generating it locally")
+        LOG.warning("%s; generating it locally", error)
     return collect(entry.plan, final, progress=progress, expected_state_sha256=entry.state_sha256)
 
 
@@ -98,7 +104,7 @@ def verify(path: str | os.PathLike, catalogue_path: str | None = None) -> dict[s
         info = schema.read_attributes(file)
     report = {
         "file": str(path),
-        "sha256": schema.file_sha256(path),
+        "sha256": file_sha256(path),
         "frames": info["frames"],
         "schema_version": info["schema_version"],
         "state_sha256": info["state_sha256"],
@@ -134,7 +140,7 @@ def publish(path: str | os.PathLike, urls: tuple[str, ...] = ()) -> dict[str, An
             "shards": plan["shards"],
         },
         "urls": list(urls),
-        "sha256": schema.file_sha256(path),
+        "sha256": file_sha256(path),
         "state_sha256": info["state_sha256"],
         "size": path.stat().st_size,
         "frames": info["frames"],

@@ -34,6 +34,7 @@ class Entry:
 
     @property
     def collect_command(self) -> str:
+        """The command that collects this entry on any machine."""
         return self.plan.command.replace("FILE.h5", f"{self.name}.h5")
 
 
@@ -43,6 +44,7 @@ def cache_dir() -> Path:
 
 
 def cache_path(name: str) -> Path:
+    """Where the cache keeps dataset ``name``."""
     return cache_dir() / f"{name}.h5"
 
 
@@ -101,6 +103,7 @@ def load(path: str | os.PathLike | None = None) -> dict[str, Entry]:
 
 
 def lookup(name: str, catalogue: dict[str, Entry]) -> Entry:
+    """The entry ``name`` of ``catalogue``; an unknown name raises ``DatasetError`` naming the closest."""
     if name not in catalogue:
         import difflib
 

@@ -18,19 +18,12 @@ import numpy as np
 
 from kpbench.datasets import schema
 from kpbench.datasets.schema import DatasetError
+from kpbench.errors import InvalidArgumentError
 
-ITEM_FIELDS = (
-    "keypoints_2d",
-    "keypoints_3d",
-    "camera_matrix",
-    "qpos",
-    "qvel",
-    "actions",
-    "rewards",
-    "episode",
-    "step",
-    "source",
-)
+# The fields of each item read whole, once; the frames (one deflated chunk a row) are read per
+# item, under their own item key.
+ITEM_FIELDS = tuple(name for name, field in schema.FIELDS.items() if field.item and field.deflate is None)
+FRAME_KEY = schema.FIELDS["frames"].item
 
 
 class KeypointFrames:
@@ -41,7 +34,7 @@ class KeypointFrames:
         self._pid: int | None = None
         self.path = Path(path)
         if split not in (*schema.SPLITS, "all"):
-            raise ValueError(f"split {split!r} is not one of {[*schema.SPLITS, 'all']}")
+            raise InvalidArgumentError(f"split {split!r} is not one of {[*schema.SPLITS, 'all']}")
         self.split = split
         with schema.open_checked(self.path) as file:
             self._info = schema.read_attributes(file)
@@ -51,7 +44,7 @@ class KeypointFrames:
             self.rows = rows
             self._columns = {name: file[name][()][rows] for name in ITEM_FIELDS}
             frames = file["frames"]
-            self._frame_shape = frames.shape[1:]
+            self._frame_shape = frames.shape[1:]  # the file's own frame size
             if frames.compression != "gzip" or frames.chunks != (1, *self._frame_shape):
                 raise DatasetError(f"{self.path}: frames are not stored one deflated frame per chunk")
             self._offsets = np.zeros(frames.shape[0], np.int64)
@@ -79,6 +72,7 @@ class KeypointFrames:
         return self._fd
 
     def frame(self, index: int) -> np.ndarray:
+        """Frame ``index`` of the split, (H, W, 3) uint8, decompressed from its chunk."""
         row = int(self.rows[index])
         try:
             chunk = os.pread(self._descriptor(), int(self._sizes[row]), int(self._offsets[row]))
@@ -94,14 +88,14 @@ class KeypointFrames:
             raise IndexError(f"index {index} out of range for {len(self)} frames")
         index = index % len(self)
         item = {name: self._columns[name][index] for name in ITEM_FIELDS}
-        item["frame"] = self.frame(index)
+        item[FRAME_KEY] = self.frame(index)
         return item
 
     def batch(self, indices: np.ndarray) -> dict[str, np.ndarray]:
         """Stacked fields of ``indices`` (positions in this split), frames included."""
         indices = np.asarray(indices)
         out = {name: self._columns[name][indices] for name in ITEM_FIELDS}
-        out["frame"] = (
+        out[FRAME_KEY] = (
             np.stack([self.frame(int(i)) for i in indices])
             if len(indices)
             else np.empty((0, *self._frame_shape), np.uint8)
@@ -109,6 +103,7 @@ class KeypointFrames:
         return out
 
     def close(self) -> None:
+        """Closes the file descriptor (in the process that opened it)."""
         if self._fd is not None and self._pid == os.getpid():
             os.close(self._fd)
         self._fd = None

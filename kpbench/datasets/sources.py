@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from kpbench.env import KeypointEnv
+from kpbench.errors import InvalidArgumentError
 
 
 @dataclasses.dataclass
@@ -32,6 +33,7 @@ class Source:
     name: str
 
     def episodes(self, env: KeypointEnv, rng: np.random.Generator, count: int, steps: int) -> Iterator[list[Frame]]:
+        """``count`` episodes of ``steps`` frames each, drawn with ``rng`` in ``env``."""
         raise NotImplementedError
 
     def check(self) -> None:
@@ -46,7 +48,7 @@ class RandomActions(Source):
     def episodes(self, env, rng, count, steps):
         for _ in range(count):
             _, info = env.reset(seed=int(rng.integers(2**31)))
-            yield list(_rollout(env, info, steps, lambda observation: rng.uniform(-1, 1, 6)))
+            yield list(_rollout(env, info, steps, lambda observation: rng.uniform(-1, 1, env.action_space.shape)))
 
 
 class RandomPoses(Source):
@@ -67,7 +69,7 @@ class RandomPoses(Source):
         if self.full_pitch:
             ranges["rooty"] = (-np.pi, np.pi)
         roots = {model.jnt_qposadr[model.name2id(j, "joint")]: r for j, r in ranges.items()}
-        zero = np.zeros(6, np.float32)
+        zero = np.zeros(env.action_space.shape, np.float32)
         for _ in range(count):
             _, info = env.reset(seed=int(rng.integers(2**31)))
             episode = []
@@ -89,14 +91,16 @@ class Policy(Source):
         self.name = f"policy:{path}"
         self.path, self.noise = Path(path), noise
         if self.path.suffix != ".onnx":
-            raise ValueError(f"policy {path}: only exported .onnx policies can be collected with (not checkpoints)")
+            raise InvalidArgumentError(
+                f"policy {path}: only exported .onnx policies can be collected with, not checkpoints"
+            )
         self._session = None
 
     def check(self) -> None:
         # Checked when a collection starts, not when a plan is read: the catalogue's policy paths
         # are relative to the repository, and reading the catalogue elsewhere must still work.
         if not self.path.is_file():
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"policy {self.path}: no such file (the standard datasets' policies are the repository's "
                 "baselines/policies: collect from the repository's folder)"
             )
@@ -106,7 +110,7 @@ class Policy(Source):
             try:
                 import onnxruntime
             except ImportError:
-                raise ValueError("policy sources need onnxruntime: pip install onnxruntime") from None
+                raise InvalidArgumentError("policy sources need onnxruntime: pip install onnxruntime") from None
             self._session = onnxruntime.InferenceSession(str(self.path), providers=["CPUExecutionProvider"])
             self._input = self._session.get_inputs()[0].name
         batch = np.asarray(observation, dtype=np.float32)[None]
@@ -117,7 +121,7 @@ class Policy(Source):
             observation, info = env.reset(seed=int(rng.integers(2**31)))
 
             def act(observation):
-                return np.clip(self._act(observation) + rng.normal(0, self.noise, 6), -1, 1)
+                return np.clip(self._act(observation) + rng.normal(0, self.noise, env.action_space.shape), -1, 1)
 
             yield list(_rollout(env, info, steps, act, observation))
 
@@ -125,7 +129,7 @@ class Policy(Source):
 def _rollout(env, info, steps, act, observation=None) -> Iterator[Frame]:
     reward = 0.0
     for t in range(steps):
-        action = act(observation) if t < steps - 1 else np.zeros(6)
+        action = act(observation) if t < steps - 1 else np.zeros(env.action_space.shape)
         yield _frame(env, info, np.asarray(action), reward)
         if t < steps - 1:
             observation, reward, terminated, truncated, info = env.step(action)
@@ -149,8 +153,10 @@ def parse(spec: str, noise: float = 0.3) -> Source:
         except ValueError:
             own_noise = -1.0
         if not own_noise >= 0:
-            raise ValueError(f"source {spec!r}: the noise after @ must be a number >= 0, e.g. policy:p.onnx@0.3")
+            raise InvalidArgumentError(
+                f"source {spec!r}: the noise after @ must be a number >= 0, e.g. policy:p.onnx@0.3"
+            )
         return Policy(path, own_noise)
-    raise ValueError(
+    raise InvalidArgumentError(
         f"unknown source {spec!r}: use random, pose, pose:full-pitch, policy:PATH.onnx or policy:PATH.onnx@NOISE"
     )

@@ -21,12 +21,12 @@ import torch
 from tqdm import tqdm
 
 from kpbench import software
-from kpbench.datasets import rerender, resolve, schema
+from kpbench.datasets import rerender, resolve
 from kpbench.detector import evaluate
 from kpbench.detector.config import LR_SCHEDULES, Recipe, TrainConfig
 from kpbench.detector.pictures import overlay_grid, reconstruction_grid
 from kpbench.errors import InvalidArgumentError
-from kpbench.fileio import atomic_path, portable_path
+from kpbench.fileio import atomic_path, file_sha256, portable_path
 from kpbench.media import save_png
 from kpbench.observations import weights
 from kpbench.observations.network import KeypointDetector
@@ -133,7 +133,7 @@ def _train(run: TrainConfig, progress: bool) -> dict[str, Any]:
             "frames_per_second": round((steps - start) * run.batch_size / max(time.perf_counter() - began, 1e-9), 1),
             "config": run.describe(),
         },
-        "dataset": {"path": portable_path(path), "name": path.stem, "sha256": schema.file_sha256(path)},
+        "dataset": {"path": portable_path(path), "name": path.stem, "sha256": file_sha256(path)},
         "quality": report,
         "software": software.versions(),
     }

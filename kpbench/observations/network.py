@@ -26,6 +26,8 @@ from kpbench.observations.architecture import DetectorConfig
 
 HEATMAP = 32  # heatmap and Gaussian-map resolution
 RECONSTRUCTION = 64  # the decoder's output resolution
+
+
 def _conv(c_in: int, c_out: int, kernel: int = 3, stride: int = 1, dilation: int = 1) -> list[nn.Module]:
     padding = dilation * (kernel // 2)
     return [nn.Conv2d(c_in, c_out, kernel, stride, padding, dilation), nn.ReLU(inplace=True)]

@@ -9,6 +9,7 @@ import pytest
 import kpbench
 from kpbench import datasets
 from kpbench.datasets import schema
+from kpbench.fileio import file_sha256
 
 from conftest import SMALL
 
@@ -38,7 +39,7 @@ def test_keypoints_in_the_file_match_the_env(small_dataset):
 
 def test_same_seed_same_file(small_dataset, tmp_path):
     again = datasets.collect(SMALL, tmp_path / "again.h5", progress=False)
-    assert schema.file_sha256(again) == schema.file_sha256(small_dataset)  # same machine, same GL
+    assert file_sha256(again) == file_sha256(small_dataset)  # same machine, same GL
     other = datasets.collect(
         datasets.Plan(SMALL.task_id, 60, SMALL.sources, seed=4, episode_steps=40), tmp_path / "other.h5", progress=False
     )
@@ -101,7 +102,7 @@ def test_sigkill_leaves_no_file_and_the_next_run_cleans_up(tmp_path):
     assert leftovers  # only temporaries, named after the final file and the dead writer's pid
     result = subprocess.run([*command[:7], "200", *command[8:]], capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr
-    assert "left by an interrupted collection" in result.stdout
+    assert "left by an interrupted collection" in result.stderr
     assert datasets.verify(out)["frames"] == 200
     assert sorted(p.name for p in tmp_path.iterdir()) == ["killed.h5"]
 
@@ -174,3 +175,13 @@ def test_full_pitch_poses_turn_the_robot_upside_down_too(tmp_path):
     )
     pitch = batch["qpos"][:, 2]  # cheetah's rooty; plain "pose" keeps it within +-0.5 rad
     assert pitch.min() < -2.5 and pitch.max() > 2.5 and (np.abs(pitch) <= np.pi + 1e-9).all()
+
+
+def test_a_collection_takes_its_sizes_from_the_task(small_dataset, make_env):
+    env = make_env(SMALL.task_id)
+    render, model = kpbench.registry.spec(SMALL.task_id).render, env.physics.model
+    with schema.open_checked(small_dataset) as file:
+        dims = schema.file_dims(file, small_dataset)
+    assert dims == schema.Dims(
+        render.height, render.width, env.robot.num_keypoints, model.nq, model.nv, env.action_space.shape[0]
+    )

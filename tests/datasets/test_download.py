@@ -5,6 +5,7 @@ import pytest
 
 from kpbench import datasets
 from kpbench.datasets import DatasetError, catalogue, schema
+from kpbench.fileio import file_sha256
 
 from conftest import SMALL
 
@@ -30,7 +31,7 @@ def test_download_and_verify(small_dataset, http_server, tmp_path):
     shutil.copyfile(small_dataset, http_server.root / "small-v0.h5")
     path, entry = _catalogue(tmp_path, small_dataset, [f"{http_server.url}/small-v0.h5"])
     got = datasets.get("small-v0", catalogue_path=path, progress=False)
-    assert got == catalogue.cache_path("small-v0") and schema.file_sha256(got) == entry["sha256"]
+    assert got == catalogue.cache_path("small-v0") and file_sha256(got) == entry["sha256"]
     assert datasets.verify(got, catalogue_path=path)["catalogue"] == "sha256 matches the catalogue"
     requests = len(http_server.requests)
     assert datasets.get("small-v0", catalogue_path=path, progress=False) == got  # reused, not fetched
@@ -41,7 +42,7 @@ def test_resume_after_a_transfer_cut_mid_file(small_dataset, http_server, tmp_pa
     shutil.copyfile(small_dataset, http_server.root / "small-v0.h5")
     path, entry = _catalogue(tmp_path, small_dataset, [f"{http_server.url}/cut/small-v0.h5"])
     got = datasets.get("small-v0", catalogue_path=path, progress=False)
-    assert schema.file_sha256(got) == entry["sha256"]
+    assert file_sha256(got) == entry["sha256"]
     (_, first_range), (_, second_range) = http_server.requests[:2]
     assert first_range is None and second_range == f"bytes={entry['size'] // 2}-"
 
@@ -96,4 +97,4 @@ def test_a_corrupted_cache_file_is_fetched_again(small_dataset, http_server, tmp
     final = catalogue.cache_path("small-v0")
     final.parent.mkdir(parents=True)
     final.write_bytes(small_dataset.read_bytes()[: entry["size"] // 3])  # what D4RL would reuse
-    assert schema.file_sha256(datasets.get("small-v0", catalogue_path=path, progress=False)) == entry["sha256"]
+    assert file_sha256(datasets.get("small-v0", catalogue_path=path, progress=False)) == entry["sha256"]
