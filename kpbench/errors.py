@@ -33,3 +33,7 @@ class MissingFileError(KpbenchError, FileNotFoundError):
 
 class WriteError(KpbenchError, OSError):
     """An output that could not be written."""
+
+
+class WorkerError(KpbenchError, RuntimeError):
+    """A vector env's worker process that died or stopped answering; the vector env is unusable."""

@@ -14,8 +14,10 @@ import builtins
 import contextlib
 import ctypes
 import functools
+import math
 import multiprocessing as mp
 import os
+import signal
 import sys
 import time
 from typing import Any
@@ -36,6 +38,14 @@ _KEYS = ("keypoints_2d", "keypoints_3d", "state")
 # Replies and the next command usually follow within a fraction of a millisecond; waking a process
 # that went to sleep on its pipe costs that much again on a VM. So both sides poll briefly first.
 SPIN_SECONDS = 0.002
+# How long the caller waits for a worker's reply before calling it stopped or hung. A step takes
+# milliseconds (a learned-kp group's detector batch about 10 ms), so a minute is far above a slow
+# step on a loaded machine; making the envs imports torch and exports a detector, hence more.
+TIMEOUT_VARIABLE = "KPBENCH_WORKER_TIMEOUT"
+DEFAULT_TIMEOUT = 60.0
+START_TIMEOUT = 600.0
+CLOSE_TIMEOUT = 10.0  # closing is releasing GL contexts; a worker still busy after this is ended
+_LOST = (EOFError, BrokenPipeError, ConnectionResetError)  # what a pipe raises when its other end died
 
 
 def _receive(pipe):
@@ -45,11 +55,27 @@ def _receive(pipe):
     return pipe.recv()
 
 
+def worker_timeout(timeout: float | None = None) -> float:
+    """Seconds an async worker may take to answer: ``timeout``, else ``$KPBENCH_WORKER_TIMEOUT``,
+    else ``DEFAULT_TIMEOUT``; ``math.inf`` waits forever."""
+    name = "timeout"
+    if timeout is None:
+        name, timeout = TIMEOUT_VARIABLE, os.environ.get(TIMEOUT_VARIABLE) or DEFAULT_TIMEOUT
+        with contextlib.suppress(ValueError):
+            timeout = float(timeout)
+    if isinstance(timeout, bool) or not isinstance(timeout, (int, float)) or not timeout > 0:
+        raise errors.InvalidArgumentError(
+            f"{name} {timeout!r} is not a positive number of seconds: use e.g. 120 (math.inf waits forever)"
+        )
+    return float(timeout)
+
+
 def make_vec(
     task_id: str,
     num_envs: int,
     vectorization: str = "sync",
     autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
+    timeout: float | None = None,
     **kwargs: Any,
 ) -> gym.vector.VectorEnv:
     """``num_envs`` copies of ``task_id``. ``reset(seed=s)`` seeds copy i with ``s + i``, so copy i
@@ -59,20 +85,26 @@ def make_vec(
     rsl-rl and most PPO code expect). ``"async"`` spreads the copies over one
     process per core: use it for pixels, where rendering dominates, and for walker's heavier
     physics; for cheetah's joints and true-kp one process is faster than paying inter-process
-    latency on a 50-microsecond step."""
+    latency on a 50-microsecond step.
+
+    ``timeout`` (``"async"`` only): seconds a worker may take to answer a step, reset or call
+    (default ``$KPBENCH_WORKER_TIMEOUT``, else 60; making the envs may take up to 600) before it
+    counts as stopped or hung; a worker that dies or stops answering raises
+    ``kpbench.errors.WorkerError`` naming it, and ``close()`` ends workers that do not answer."""
     task = registry.spec(task_id)
     if vectorization not in VECTORIZATIONS:
         raise errors.InvalidArgumentError(f"vectorization {vectorization!r} is not one of {VECTORIZATIONS}")
     if not isinstance(num_envs, int) or num_envs < 1:
         raise errors.InvalidArgumentError(f"num_envs must be a positive integer, got {num_envs!r}")
     autoreset_mode = _autoreset_mode(autoreset_mode)
+    timeout = worker_timeout(timeout)
     if vectorization == "sync":
         envs = gym.vector.SyncVectorEnv(
             [functools.partial(make, task.id, **kwargs) for _ in range(num_envs)], autoreset_mode=autoreset_mode
         )
         envs.metadata["autoreset_mode"] = autoreset_mode
         return envs
-    return ProcessVectorEnv(task.id, num_envs, autoreset_mode=autoreset_mode, **kwargs)
+    return ProcessVectorEnv(task.id, num_envs, autoreset_mode=autoreset_mode, timeout=timeout, **kwargs)
 
 
 def _autoreset_mode(mode: str | AutoresetMode) -> AutoresetMode:
@@ -206,23 +238,85 @@ def _one_thread_while_workers_run():
 
 def _worker(task_id: str, kwargs: dict, indices: list[int], buffers: _Buffers, same_step: bool, pipe) -> None:
     group = None
-    while True:
-        command, argument = _receive(pipe)
+    with contextlib.suppress(*_LOST):  # the caller is gone: nobody is left to answer
+        while True:
+            command, argument = _receive(pipe)
+            try:
+                if command == "make":
+                    group = _Group(task_id, kwargs, indices, buffers, same_step)
+                    _one_thread_per_worker()
+                    reply = None
+                elif command == "close":
+                    if group is not None:
+                        group.close()
+                    pipe.send(("ok", None))
+                    return
+                else:
+                    reply = getattr(group, command)(*argument)
+                pipe.send(("ok", reply))
+            except Exception as error:  # sent back whole so that the caller sees the worker's message
+                pipe.send(("error", (type(error).__name__, str(error))))
+
+
+class _Worker:
+    """The caller's end of one worker process: a reply within a deadline, or a ``WorkerError``
+    naming the worker, whether it died (its exit code) or stopped answering."""
+
+    def __init__(self, number: int, task_id: str, process: mp.process.BaseProcess, pipe) -> None:
+        self.number, self.task_id, self.process, self.pipe = number, task_id, process, pipe
+
+    def __str__(self) -> str:
+        return f"{self.task_id} worker {self.number} (pid {self.process.pid})"
+
+    def send(self, message: tuple) -> None:
+        """Sends ``message``; raises ``WorkerError`` if the worker is gone."""
         try:
-            if command == "make":
-                group = _Group(task_id, kwargs, indices, buffers, same_step)
-                _one_thread_per_worker()
-                reply = None
-            elif command == "close":
-                if group is not None:
-                    group.close()
-                pipe.send(("ok", None))
-                return
-            else:
-                reply = getattr(group, command)(*argument)
-            pipe.send(("ok", reply))
-        except Exception as error:  # sent back whole so that the caller sees the worker's message
-            pipe.send(("error", (type(error).__name__, str(error))))
+            self.pipe.send(message)
+        except _LOST:
+            raise self.died() from None
+
+    def receive(self, command: str, deadline: float, seconds: float) -> tuple[str, Any]:
+        """The worker's reply to ``command``, waited for until ``deadline`` (``time.monotonic``);
+        raises ``WorkerError`` if the worker died or did not answer within ``seconds``."""
+        spin = time.perf_counter() + SPIN_SECONDS
+        try:
+            while not self.pipe.poll(0) and time.perf_counter() < spin:
+                pass
+            remaining = deadline - time.monotonic()
+            if not self.pipe.poll(None if math.isinf(remaining) else max(remaining, 0.0)):
+                raise errors.WorkerError(
+                    f"{self} did not answer {command!r} within {seconds:g} s (stopped or hung): close the vector "
+                    f"env and make a new one; if its steps are this slow, raise make_vec(..., timeout=) or "
+                    f"${TIMEOUT_VARIABLE}"
+                )
+            return self.pipe.recv()
+        except _LOST:
+            raise self.died() from None
+
+    def died(self) -> errors.WorkerError:
+        """The error of a worker whose pipe broke, with its exit code."""
+        self.process.join(timeout=1)  # the exit code is known once the process is reaped
+        code, hint = self.process.exitcode, ""
+        if code is None:
+            how = "closed its pipe but still runs"
+        elif code < 0:
+            name = signal.Signals(-code).name if -code in signal.valid_signals() else f"signal {-code}"
+            how = f"was killed by {name} (exit code {code})"
+            hint = " (a SIGKILL nobody sent is usually the out-of-memory killer)" if code == -signal.SIGKILL else ""
+        else:
+            how = f"exited with code {code}"
+        return errors.WorkerError(f"{self} {how}: the vector env cannot go on; close it and make a new one{hint}")
+
+    def end(self, deadline: float) -> None:
+        """Waits for the worker to exit until ``deadline``, then terminates it, then kills it (a
+        stopped process acts on SIGKILL only); closes the pipe."""
+        self.process.join(max(deadline - time.monotonic(), 0.0))
+        for stop in (self.process.terminate, self.process.kill):
+            if self.process.exitcode is not None:
+                break
+            stop()
+            self.process.join(1)
+        self.pipe.close()
 
 
 class ProcessVectorEnv(gym.vector.VectorEnv):
@@ -231,6 +325,9 @@ class ProcessVectorEnv(gym.vector.VectorEnv):
 
     Stepping a group in the caller keeps every core busy and takes one process wake-up off each
     step's critical path, which on this 2-core VM is worth about 25% for pixels.
+
+    A worker that dies or does not answer within ``timeout`` seconds (see ``make_vec``) raises
+    ``kpbench.errors.WorkerError``, then and on every later call: the envs are out of step.
     """
 
     def __init__(
@@ -239,8 +336,10 @@ class ProcessVectorEnv(gym.vector.VectorEnv):
         num_envs: int,
         processes: int | None = None,
         autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
+        timeout: float | None = None,
         **kwargs: Any,
     ) -> None:
+        self._timeout = worker_timeout(timeout)
         probe = make(task_id, **kwargs)  # spaces and buffer sizes
         self.task_spec = probe.task_spec
         self.num_envs = num_envs
@@ -271,24 +370,29 @@ class ProcessVectorEnv(gym.vector.VectorEnv):
         self._buffers = _Buffers(context, shapes)
         self._textures = np.full(n, info["texture"], dtype=object)
         self._order = [i for g in groups[1:] for i in g]  # envs in the order workers report them
-        self._pipes, self._processes = [], []
+        self._workers: list[_Worker] = []
+        self._local: _Group | None = None
+        self._broken: str | None = None  # the WorkerError that made these envs unusable
         self.closed = False
-        for indices in groups[1:]:
-            parent, child = context.Pipe()
-            process = context.Process(
-                target=_worker,
-                args=(self.task_spec.id, kwargs, indices, self._buffers, same_step, child),
-                daemon=True,
-                name=f"kpbench-{self.task_spec.id}-{indices[0]}",
-            )
-            process.start()
-            child.close()
-            self._pipes.append(parent)
-            self._processes.append(process)
-        for pipe in self._pipes:
-            pipe.send(("make", None))
-        self._local = _Group(self.task_spec.id, kwargs, groups[0], self._buffers, same_step)
-        self._gather()
+        try:
+            for number, indices in enumerate(groups[1:], start=1):
+                parent, child = context.Pipe()
+                process = context.Process(
+                    target=_worker,
+                    args=(self.task_spec.id, kwargs, indices, self._buffers, same_step, child),
+                    daemon=True,
+                    name=f"kpbench-{self.task_spec.id}-{indices[0]}",
+                )
+                process.start()
+                child.close()
+                self._workers.append(_Worker(number, self.task_spec.id, process, parent))
+            for worker in self._workers:
+                worker.send(("make", None))
+            self._local = _Group(self.task_spec.id, kwargs, groups[0], self._buffers, same_step)
+            self._gather("make", max(self._timeout, START_TIMEOUT))
+        except BaseException:  # no worker outlives an env that was never returned
+            self.close()
+            raise
 
     # -- VectorEnv API -------------------------------------------------------------------------
 
@@ -313,46 +417,54 @@ class ProcessVectorEnv(gym.vector.VectorEnv):
         """Calls (or reads) ``name`` on every sub-env, as Gymnasium's vector envs do."""
         return tuple(self._run("call", name, args, kwargs))
 
+    @property
+    def worker_pids(self) -> tuple[int, ...]:
+        """Process ids of the workers (the calling process steps the first group itself)."""
+        return tuple(worker.process.pid for worker in self._workers)
+
     def close_extras(self, **kwargs: Any) -> None:
-        self._local.close()
-        for pipe, process in zip(self._pipes, self._processes):
-            if process.is_alive():
-                try:
-                    pipe.send(("close", None))
-                    pipe.recv()
-                except (BrokenPipeError, EOFError, OSError):
-                    pass
-            process.join(timeout=5)
-            if process.is_alive():
-                process.terminate()
-            pipe.close()
+        try:
+            if self._local is not None:
+                self._local.close()
+        finally:
+            for worker in self._workers:
+                with contextlib.suppress(*_LOST, OSError):  # a dead worker is ended below all the same
+                    worker.pipe.send(("close", None))
+            deadline = time.monotonic() + min(self._timeout, CLOSE_TIMEOUT)
+            for worker in self._workers:
+                worker.end(deadline)
 
     # -- internals -----------------------------------------------------------------------------
 
     def _run(self, command: str, *arguments: Any) -> list:
         """Runs ``command`` on every group, the local one while the workers work; returns the
         per-env replies in env order."""
-        for pipe in self._pipes:
-            pipe.send((command, arguments))
+        if self._broken is not None:
+            raise errors.WorkerError(self._broken)
         try:
-            with _one_thread_while_workers_run():
-                local = getattr(self._local, command)(*arguments)
-        except Exception:
-            self._gather(raise_errors=False)  # keep every pipe in step before raising
+            for worker in self._workers:
+                worker.send((command, arguments))
+            try:
+                with _one_thread_while_workers_run():
+                    local = getattr(self._local, command)(*arguments)
+            except Exception:
+                self._gather(command, raise_errors=False)  # keep every pipe in step before raising
+                raise
+            remote = self._gather(command)
+        except errors.WorkerError as error:
+            self._broken = str(error)
             raise
-        remote = self._gather()
         replies = [None] * self.num_envs
         for index, reply in zip(self._local.indices + self._order, local + remote):
             replies[index] = reply
         return replies
 
-    def _gather(self, raise_errors: bool = True) -> list:
+    def _gather(self, command: str, seconds: float | None = None, raise_errors: bool = True) -> list:
+        seconds = self._timeout if seconds is None else seconds
+        deadline = time.monotonic() + seconds
         replies, failure = [], None
-        for pipe, process in zip(self._pipes, self._processes):
-            try:
-                status, reply = _receive(pipe)
-            except EOFError:
-                status, reply = "error", ("RuntimeError", f"worker {process.name} died (exit code {process.exitcode})")
+        for worker in self._workers:
+            status, reply = worker.receive(command, deadline, seconds)
             if status == "error":
                 failure = failure or reply
             else:

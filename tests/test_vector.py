@@ -1,9 +1,16 @@
+import contextlib
+import math
+import os
+import signal
+import time
+
 import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
 
 import kpbench
-from kpbench.errors import InvalidActionError
+from kpbench.errors import InvalidActionError, InvalidArgumentError, WorkerError
+from kpbench.vector import DEFAULT_TIMEOUT, TIMEOUT_VARIABLE, worker_timeout
 
 from conftest import random_actions
 
@@ -121,6 +128,51 @@ def test_make_vec_validates_its_arguments():
 def test_async_close_ends_the_workers():
     envs = kpbench.make_vec("walker-pixels", 2, "async")
     envs.reset(seed=0)
-    processes = list(envs._processes)
+    processes = [worker.process for worker in envs._workers]
     envs.close()
     assert all(not process.is_alive() for process in processes)
+
+
+def test_a_killed_worker_is_a_worker_error_naming_it_from_the_next_step():
+    envs = kpbench.make_vec("walker-joints", 2, "async")
+    try:
+        envs.reset(seed=0)
+        (pid,) = envs.worker_pids
+        os.kill(pid, signal.SIGKILL)
+        died = rf"walker-joints-v0 worker 1 \(pid {pid}\) was killed by SIGKILL \(exit code -9\): .*make a new one"
+        with pytest.raises(WorkerError, match=died):
+            envs.step(np.zeros((2, 6)))
+        with pytest.raises(WorkerError, match=died):  # and on every later call: the envs are out of step
+            envs.reset(seed=0)
+    finally:
+        envs.close()
+
+
+def test_a_stopped_worker_times_out_step_and_close():
+    envs = kpbench.make_vec("walker-joints", 2, "async", timeout=1.5)
+    (pid,) = envs.worker_pids
+    try:
+        envs.reset(seed=0)
+        os.kill(pid, signal.SIGSTOP)
+        with pytest.raises(WorkerError, match=rf"worker 1 \(pid {pid}\) did not answer 'step' within 1.5 s"):
+            envs.step(np.zeros((2, 6)))
+        started = time.monotonic()
+        envs.close()
+        assert time.monotonic() - started < 6 and not envs._workers[0].process.is_alive()
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(pid, signal.SIGKILL)
+
+
+def test_the_worker_timeout_comes_from_the_argument_then_the_environment(monkeypatch):
+    monkeypatch.delenv(TIMEOUT_VARIABLE, raising=False)
+    assert worker_timeout() == DEFAULT_TIMEOUT >= 60
+    assert worker_timeout(5) == 5.0 and worker_timeout(math.inf) == math.inf
+    monkeypatch.setenv(TIMEOUT_VARIABLE, "300")
+    assert worker_timeout() == 300.0 and worker_timeout(2) == 2.0
+    monkeypatch.setenv(TIMEOUT_VARIABLE, "soon")
+    with pytest.raises(InvalidArgumentError, match="KPBENCH_WORKER_TIMEOUT 'soon' is not a positive number"):
+        worker_timeout()
+    for bad in (0, -1, math.nan, True, "5"):
+        with pytest.raises(InvalidArgumentError, match=r"timeout .* is not a positive number of seconds"):
+            kpbench.make_vec("walker-joints", 2, "sync", timeout=bad)
