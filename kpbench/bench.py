@@ -101,27 +101,27 @@ def run(
     and async envs take turns."""
     domains, observations, backgrounds = list(domains), list(observations), list(backgrounds)
     configs = [(d, f"{o}-{b}") for d in domains for o in observations for b in backgrounds]
-    progress = tqdm(total=4 * len(domains) + len(configs), desc="kpbench bench", unit="config")
     raw: dict[tuple[str, str], float] = {}
-
-    def measure_raw() -> None:
-        for domain in domains:
-            for mode in (RAW, RAW_RENDER):
-                rate = raw_dm_control(domain, seconds, render=mode == RAW_RENDER)
-                raw[(domain, mode)] = max(raw.get((domain, mode), 0.0), rate)
-                progress.update()
-
-    measure_raw()
     rows = []
-    for domain, config in configs:
-        made = [single_loop(f"{domain}-{config}")] + ([async_loop(f"{domain}-{config}")] if vector else [])
-        measured = timing.rates([loop for _, loop in made], seconds)
-        for (env, _), rate, mode in zip(made, measured, ("single", "async x2")):
-            env.close()
-            rows.append(Row(domain, config, mode, rate))
-        progress.update()
-    measure_raw()
-    progress.close()
+    # Closed on the way out, an error too, so that a message after it starts on its own line.
+    with tqdm(total=4 * len(domains) + len(configs), desc="kpbench bench", unit="config") as progress:
+
+        def measure_raw() -> None:
+            for domain in domains:
+                for mode in (RAW, RAW_RENDER):
+                    rate = raw_dm_control(domain, seconds, render=mode == RAW_RENDER)
+                    raw[(domain, mode)] = max(raw.get((domain, mode), 0.0), rate)
+                    progress.update()
+
+        measure_raw()
+        for domain, config in configs:
+            made = [single_loop(f"{domain}-{config}")] + ([async_loop(f"{domain}-{config}")] if vector else [])
+            measured = timing.rates([loop for _, loop in made], seconds)
+            for (env, _), rate, mode in zip(made, measured, ("single", "async x2")):
+                env.close()
+                rows.append(Row(domain, config, mode, rate))
+            progress.update()
+        measure_raw()
     rows = [Row(d, m, "single", raw[(d, m)]) for d in domains for m in (RAW, RAW_RENDER)] + rows
     single = {(r.domain, r.config): r.steps_per_s for r in rows if r.mode == "single"}
     for row in rows:

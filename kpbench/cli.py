@@ -1,12 +1,15 @@
 """The ``kpbench`` command: the commands of each package (their ``add_commands``), assembled.
 
 Only kpbench's own errors (``kpbench.errors.KpbenchError``: a bad argument, a missing file, a
-refused input) end a command with a one-line message and exit status 2; any other exception is a
-bug and propagates with its traceback."""
+refused input, a vector env's dead worker) end a command with a one-line message and exit status 2;
+any other exception is a bug and propagates with its traceback. A closed stdout (output piped into
+``head``) ends it quietly with status 0."""
 
 from __future__ import annotations
 
 import argparse
+import os
+import select
 import sys
 
 import kpbench
@@ -47,13 +50,35 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _stdout_closed() -> bool:
+    """Whether the reader of stdout has gone (``kpbench list | head``), rather than some other pipe
+    having broken."""
+    try:
+        sys.stdout.flush()
+    except BrokenPipeError:
+        return True
+    try:
+        descriptor = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):  # not a file: captured or replaced
+        return False
+    if not hasattr(select, "poll"):
+        return False
+    poller = select.poll()
+    poller.register(descriptor, select.POLLOUT)
+    return any(events & select.POLLERR for _, events in poller.poll(0))  # a pipe without a reader
+
+
 def main(argv: list[str] | None = None) -> int:
     """Runs the command ``argv`` (default: the process's arguments); returns its exit status."""
     args = build_parser().parse_args(argv)
     try:
         args.run(args)
-    except BrokenPipeError:  # output piped into `head` and the like
-        sys.stderr.close()
+        sys.stdout.flush()  # here, not at exit: a reader that is gone is then seen below
+    except BrokenPipeError:
+        if not _stdout_closed():
+            raise
+        # Python flushes stdout again at exit, which would report the same broken pipe.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     except KpbenchError as error:
         print(f"kpbench {args.command}: error: {error}", file=sys.stderr)

@@ -1,11 +1,16 @@
 import argparse
+import contextlib
 import json
+import os
+import signal
 import subprocess
 import sys
+import time
+from pathlib import Path
 
 import pytest
 
-from kpbench import bench, cli, env_cli
+from kpbench import bench, cli, env_cli, loops
 from kpbench.errors import KpbenchError
 
 
@@ -130,3 +135,77 @@ def test_bench_env_prints_no_notice(monkeypatch, capsys):
     assert cli.main(["bench", "env", "--seconds", "0.1"]) == 0
     captured = capsys.readouterr()
     assert captured.err == "" and "dm_control" in captured.out
+
+
+def test_bench_with_a_killed_worker_exits_2_naming_the_worker(monkeypatch, capsys):
+    made = []
+
+    def killed_async_loop(task_id, num_envs=2):
+        envs, loop = loops.async_loop(task_id, num_envs)
+        made.append(envs)
+        os.kill(envs.worker_pids[0], signal.SIGKILL)
+        return envs, loop
+
+    monkeypatch.setattr(bench, "raw_dm_control", lambda *args, **kwargs: 1000.0)
+    monkeypatch.setattr(bench, "async_loop", killed_async_loop)
+    args = ["bench", "env", "--domains", "cheetah", "--observations", "joints", "--backgrounds", "black"]
+    try:
+        assert cli.main([*args, "--seconds", "0.1"]) == 2
+    finally:
+        for envs in made:
+            envs.close()
+    captured = capsys.readouterr()
+    last = captured.err.strip().splitlines()[-1]  # after the progress bar
+    assert last.startswith("kpbench bench: error: cheetah-joints-v0 worker 1 (pid ") and "SIGKILL" in last
+    assert "Traceback" not in captured.err and "dm_control" not in captured.out
+
+
+def test_a_broken_pipe_that_is_not_stdout_is_a_bug(monkeypatch):
+    def fail(args):
+        raise BrokenPipeError(32, "Broken pipe")  # as a subprocess's stdin, say, would
+
+    monkeypatch.setattr(env_cli, "_info", fail)
+    with pytest.raises(BrokenPipeError):
+        cli.main(["info", "walker-joints"])
+
+
+@pytest.mark.parametrize("unbuffered", ["1", ""])
+def test_a_closed_stdout_ends_quietly_with_0(unbuffered):
+    reader, writer = os.pipe()
+    os.close(reader)  # `kpbench list | head` once head has gone
+    environment = {**os.environ, "PYTHONUNBUFFERED": unbuffered}
+    try:
+        command = [sys.executable, "-m", "kpbench.cli", "list"]
+        result = subprocess.run(command, stdout=writer, stderr=subprocess.PIPE, text=True, env=environment)
+    finally:
+        os.close(writer)
+    assert (result.returncode, result.stderr) == (0, "")
+
+
+def _children(pid: int) -> list[int]:
+    children = Path(f"/proc/{pid}/task/{pid}/children")
+    return [int(child) for child in children.read_text().split()] if children.exists() else []
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="finds the workers in /proc")
+def test_the_bench_command_exits_2_when_a_worker_is_killed():
+    command = [sys.executable, "-m", "kpbench.cli", "bench", "env", "--domains", "cheetah"]
+    options = ["--observations", "joints", "--backgrounds", "black", "--seconds", "1", "--json", os.devnull]
+    process = subprocess.Popen([*command, *options], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        workers, deadline = [], time.monotonic() + 120
+        while not workers and process.poll() is None and time.monotonic() < deadline:
+            # The workers are the forkserver's children, the grandchildren of the command.
+            for child in _children(process.pid):
+                with contextlib.suppress(OSError):
+                    if b"forkserver" in Path(f"/proc/{child}/cmdline").read_bytes():
+                        workers = _children(child)
+            time.sleep(0.02)
+        assert workers, "no worker appeared"
+        os.kill(workers[0], signal.SIGKILL)
+        out, err = process.communicate(timeout=120)
+    finally:
+        process.kill()
+    assert process.returncode == 2 and "dm_control" not in out
+    last = err.strip().splitlines()[-1]
+    assert last.startswith(f"kpbench bench: error: cheetah-joints-v0 worker 1 (pid {workers[0]}) was killed by SIGKILL")
