@@ -4,7 +4,9 @@
 from __future__ import annotations
 
 import dataclasses
+import numbers
 import warnings
+from collections.abc import Mapping
 from typing import Any
 
 import gymnasium as gym
@@ -52,6 +54,8 @@ class KeypointEnv(gym.Env):
         _refuse_unknown(task_id.id if isinstance(task_id, TaskSpec) else task_id, unknown)  # gymnasium.make
         self.task_spec = task_id if isinstance(task_id, TaskSpec) else registry.spec(task_id)
         weights = _weights_argument(weights, detector)
+        if not isinstance(include_confidence, (bool, np.bool_)):  # "no" or 0.5 would count as true
+            raise InvalidArgumentError(f"include_confidence must be True or False, got {include_confidence!r}")
         provider = PROVIDERS[self.task_spec.observation]
         if weights is not None:
             self.task_spec = provider.with_weights(self.task_spec, str(weights))
@@ -116,15 +120,19 @@ class KeypointEnv(gym.Env):
     def reset_view(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[StepView, dict]:
         """``reset`` without the observation: the ``StepView`` it would be made from. Vector envs
         gather these from several envs and make all observations in one ``observe_batch`` call."""
-        super().reset(seed=seed)
+        if options is not None and not isinstance(options, Mapping):
+            raise InvalidArgumentError(f"reset options must be a dict such as {{'texture': 3}}, got {options!r}")
         options = dict(options or {})
         unknown = sorted(set(options) - set(RESET_OPTIONS))
         if unknown:
             raise InvalidArgumentError(f"unknown reset option(s) {unknown}; accepted: {list(RESET_OPTIONS)}")
+        index = options.get("texture")
+        if index is not None and (isinstance(index, (bool, np.bool_)) or not isinstance(index, numbers.Integral)):
+            raise InvalidArgumentError(f"reset option texture must be an integer index into the pool, got {index!r}")
+        super().reset(seed=seed)
         self._random.seed(int(self.np_random.integers(2**31)))
         if self._painter is not None:
-            index = options.get("texture")
-            self._paint(int(self.np_random.integers(self._painter.pool.size)) if index is None else index)
+            self._paint(int(self.np_random.integers(self._painter.pool.size)) if index is None else int(index))
         with self.physics.reset_context():
             self._task.initialize_episode(self.physics)
         self._steps = 0

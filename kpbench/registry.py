@@ -148,7 +148,7 @@ class Registry:
     def spec(self, task_id: str) -> TaskSpec:
         """The spec of ``task_id`` in any of its spellings; an unknown id raises ``UnknownTaskError``
         naming the closest ones."""
-        if not isinstance(task_id, str) or not task_id:
+        if not isinstance(task_id, str) or not task_id.removeprefix(f"{GYM_NAMESPACE}/"):
             raise UnknownTaskError(f"a kpbench task id is a non-empty string such as 'walker-joints', got {task_id!r}")
         task_id = task_id.removeprefix(f"{GYM_NAMESPACE}/")
         match = _ID.match(task_id)

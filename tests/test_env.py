@@ -5,7 +5,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import kpbench
-from kpbench.errors import InvalidActionError
+from kpbench.errors import InvalidActionError, InvalidArgumentError, UnknownTaskError
 
 from conftest import ALL_IDS, random_actions
 
@@ -117,3 +117,25 @@ def test_render_returns_the_current_frame(make_env):
     observation, _ = env.reset(seed=0)
     np.testing.assert_array_equal(env.render(), observation)
     assert kpbench.make("walker-joints", render_mode=None).render() is None
+
+
+@pytest.mark.parametrize("task_id", ["", None, "kpbench/", 3])
+def test_a_task_id_must_be_a_non_empty_string(task_id):
+    with pytest.raises(UnknownTaskError, match="a kpbench task id is a non-empty string such as 'walker-joints'"):
+        kpbench.make(task_id)
+
+
+@pytest.mark.parametrize("value", ["no", "yes", 1, None])
+def test_include_confidence_must_be_true_or_false(value):
+    with pytest.raises(InvalidArgumentError, match=f"include_confidence must be True or False, got {value!r}"):
+        kpbench.make("cheetah-learned-kp", include_confidence=value)
+
+
+@pytest.mark.parametrize("texture", [2.5, "3", True])
+def test_the_texture_option_must_be_an_integer(texture, make_env):
+    env = make_env("cheetah-pixels-textured")
+    with pytest.raises(InvalidArgumentError, match="reset option texture must be an integer index into the pool"):
+        env.reset(options={"texture": texture})
+    assert env.reset(seed=0, options={"texture": np.int64(7)})[1]["texture"] == "train-007"
+    with pytest.raises(InvalidArgumentError, match="reset options must be a dict"):
+        env.reset(options="texture")
