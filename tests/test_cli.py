@@ -112,6 +112,36 @@ def test_a_missing_file_named_on_the_command_line_is_one_line(args, message, tmp
     assert message in err and len(err.strip().splitlines()) == 1 and err.startswith(f"kpbench {args[0]}: error: ")
 
 
+def _corrupt_detector(folder: Path, card_follows: bool) -> Path:
+    """A detector whose weights file has a flipped byte in its header; ``card_follows``: its card
+    records the corrupt file's sha256, so that only safetensors itself can tell."""
+    from kpbench.observations import weights
+    from kpbench.observations.network import DetectorConfig, KeypointDetector
+
+    weights.save(KeypointDetector(DetectorConfig(keypoints=4)), folder)
+    path = folder / weights.WEIGHTS
+    data = bytearray(path.read_bytes())
+    data[10] ^= 0xFF
+    path.write_bytes(bytes(data))
+    if card_follows:
+        card = json.loads((folder / weights.CONFIG).read_text())
+        (folder / weights.CONFIG).write_text(json.dumps({**card, "sha256": weights.weights_sha256(folder)}))
+    return folder
+
+
+@pytest.mark.parametrize("card_follows, message", [(False, "that its detector.json records"), (True, "not a readable")])
+@pytest.mark.parametrize("command", ["eval", "video"])
+def test_detector_commands_give_one_line_for_corrupt_weights(command, card_follows, message, tmp_path, capsys):
+    folder = str(_corrupt_detector(tmp_path / "detector", card_follows))
+    options = {
+        "eval": ["--dataset", str(tmp_path / "data.h5")],
+        "video": ["--task", "walker-pixels", "--steps", "1", "--out", str(tmp_path / "v.mp4")],
+    }
+    assert cli.main(["detector", command, folder, *options[command]]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("kpbench detector: error: ") and message in err and len(err.strip().splitlines()) == 1
+
+
 def _fake_env_bench(monkeypatch):
     rows = [bench.Row("cheetah", bench.RAW, "single", 1000.0, 1.0, 2.0)]
     monkeypatch.setattr(bench, "run", lambda *args, **kwargs: rows)

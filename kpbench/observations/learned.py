@@ -23,6 +23,7 @@ from kpbench.observations import weights
 from kpbench.observations.base import ObservationProvider, StepView
 
 if TYPE_CHECKING:
+    from kpbench.observations.onnx_detector import OnnxDetector
     from kpbench.robot import Robot, Sizes
     from kpbench.spec import TaskSpec
 
@@ -32,6 +33,16 @@ def _space(task: TaskSpec, sizes: Sizes, keypoints: int) -> spaces.Box:
     low = np.r_[np.full(2 * keypoints, -1.0), np.full(sizes.nv, -np.inf), np.zeros(confidences)]
     high = np.r_[np.ones(2 * keypoints), np.full(sizes.nv, np.inf), np.ones(confidences)]
     return spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
+
+
+def _check_probe_frame(detector: OnnxDetector, path: Path) -> None:
+    """Refuses a detector whose outputs on a black frame are not finite: finite weights can still
+    overflow, and NaN keypoints would fall outside the observation space on every step."""
+    keypoints, confidence = detector(np.zeros((1, *detector.frame_shape), dtype=np.uint8))
+    if not (np.isfinite(keypoints).all() and np.isfinite(confidence).all()):
+        raise weights.WeightsError(
+            f"{path}: NaN or infinite keypoints on a black frame: train the detector again, or use other weights"
+        )
 
 
 class LearnedKeypoints(ObservationProvider):
@@ -58,6 +69,7 @@ class LearnedKeypoints(ObservationProvider):
                 f"{task.render.frame_shape}; train one on this task's frames"
             )
         self.detector = OnnxDetector(network)
+        _check_probe_frame(self.detector, path)
         self.num_keypoints = network.config.keypoints
         super().__init__(robot, task, weights_folder)
 

@@ -95,7 +95,10 @@ def save(detector: KeypointDetector, directory: str | os.PathLike, card: dict[st
 
 
 def load(path: str | os.PathLike) -> tuple[KeypointDetector, dict[str, Any]]:
-    """A detector (in eval mode) from a directory or its ``detector.safetensors``, and its card."""
+    """A detector (in eval mode) from a directory or its ``detector.safetensors``, and its card.
+    Refuses a file whose sha256 is not the card's, that is not safetensors, that does not fit the
+    card's config, or that holds NaN or infinite values."""
+    from safetensors import SafetensorError
     from safetensors.torch import load_file
 
     from kpbench.observations.network import DetectorConfig, KeypointDetector
@@ -107,13 +110,38 @@ def load(path: str | os.PathLike) -> tuple[KeypointDetector, dict[str, Any]]:
     weights, config = directory / WEIGHTS, directory / CONFIG
     if not weights.is_file() or not config.is_file():
         raise WeightsError(f"{directory}: expected {WEIGHTS} and {CONFIG} there")  # a folder without them
+    meta = card(directory)
+    _check_sha256(weights, meta)
     try:
-        meta = json.loads(config.read_text())
+        state = load_file(str(weights))
+    except (SafetensorError, OSError) as error:
+        raise WeightsError(f"{weights}: not a readable safetensors file ({str(error).splitlines()[0]})") from None
+    broken = sorted(
+        name for name, tensor in state.items() if tensor.is_floating_point() and not tensor.isfinite().all()
+    )
+    if broken:
+        raise WeightsError(
+            f"{weights}: NaN or infinite values in {len(broken)} tensors ({broken[0]}, ...): train it again"
+        )
+    try:
         detector = KeypointDetector(DetectorConfig(**meta["config"]))
-        detector.load_state_dict(load_file(str(weights)))
-    except (ValueError, KeyError, TypeError, RuntimeError, OSError) as error:
+        detector.load_state_dict(state)
+    except (ValueError, KeyError, TypeError, RuntimeError) as error:
         raise WeightsError(f"{weights}: not weights for its {CONFIG} ({str(error).splitlines()[0]})") from None
     return detector.eval(), meta
+
+
+def _check_sha256(weights: Path, meta: Any) -> None:
+    """Refuses a weights file that is not the one its card describes (corrupted, or replaced)."""
+    recorded = meta.get("sha256") if isinstance(meta, dict) else None
+    if not isinstance(recorded, str):
+        raise WeightsError(f"{weights.with_name(CONFIG)}: no sha256 of its weights; write it with weights.save")
+    digest = file_sha256(weights)
+    if digest != recorded:
+        raise WeightsError(
+            f"{weights}: sha256 {digest[:12]} is not the {recorded[:12]} that its {CONFIG} records (corrupted or "
+            "replaced): restore the file, or save the detector again"
+        )
 
 
 def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:

@@ -144,6 +144,31 @@ def test_weights_that_differ_from_the_pin_are_refused(monkeypatch, tmp_path):
         kpbench.make("walker-learned-kp", weights=str(tmp_path / "nowhere"))
 
 
+@pytest.mark.parametrize(
+    "scale, message",
+    [(float("nan"), "NaN or infinite values in"), (1e30, "NaN or infinite keypoints on a black frame")],
+    ids=["nan", "overflowing"],
+)
+def test_weights_that_give_non_finite_keypoints_are_refused(tmp_path, scale, message):
+    detector = KeypointDetector(DetectorConfig(keypoints=10))
+    with torch.no_grad():
+        for parameter in detector.parameters():
+            parameter.mul_(scale)
+    weights.save(detector, tmp_path)
+    with pytest.raises(weights.WeightsError, match=message):
+        kpbench.make("cheetah-learned-kp", weights=str(tmp_path))
+
+
+def test_own_weights_that_are_not_what_their_card_records_are_refused(tmp_path, own_detector):
+    shutil.copytree(own_detector, tmp_path / "copy")
+    path = tmp_path / "copy" / weights.WEIGHTS
+    data = bytearray(path.read_bytes())
+    data[-1] ^= 1
+    path.write_bytes(bytes(data))
+    with pytest.raises(weights.WeightsError, match=r"is not the \w{12} that its detector.json records"):
+        kpbench.make("cheetah-learned-kp", weights=str(tmp_path / "copy"))
+
+
 def test_async_vector_env_batches_detection_and_matches_single_envs(make_env):
     envs = kpbench.make_vec("cheetah-learned-kp", 4, "async")
     try:
