@@ -12,12 +12,9 @@ from __future__ import annotations
 
 import builtins
 import contextlib
-import ctypes
 import functools
-import math
 import multiprocessing as mp
 import os
-import signal
 import sys
 import time
 from typing import Any
@@ -30,44 +27,21 @@ from gymnasium.vector.utils import batch_space
 from kpbench import errors, registry
 from kpbench.actions import check_action
 from kpbench.env import make
+from kpbench.workers import (
+    CLOSE_TIMEOUT,
+    INFO_KEYS,
+    LOST,
+    START_TIMEOUT,
+    Buffers,
+    Group,
+    Worker,
+    worker_main,
+    worker_timeout,
+)
 
 VECTORIZATIONS = ("sync", "async")
 AUTORESET_MODES = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
 START_METHOD = "forkserver"  # workers inherit no GL, thread or torch state from the caller
-_KEYS = ("keypoints_2d", "keypoints_3d", "state")
-# Replies and the next command usually follow within a fraction of a millisecond; waking a process
-# that went to sleep on its pipe costs that much again on a VM. So both sides poll briefly first.
-SPIN_SECONDS = 0.002
-# How long the caller waits for a worker's reply before calling it stopped or hung. A step takes
-# milliseconds (a learned-kp group's detector batch about 10 ms), so a minute is far above a slow
-# step on a loaded machine; making the envs imports torch and exports a detector, hence more.
-TIMEOUT_VARIABLE = "KPBENCH_WORKER_TIMEOUT"
-DEFAULT_TIMEOUT = 60.0
-START_TIMEOUT = 600.0
-CLOSE_TIMEOUT = 10.0  # closing is releasing GL contexts; a worker still busy after this is ended
-_LOST = (EOFError, BrokenPipeError, ConnectionResetError)  # what a pipe raises when its other end died
-
-
-def _receive(pipe):
-    deadline = time.perf_counter() + SPIN_SECONDS
-    while not pipe.poll(0) and time.perf_counter() < deadline:
-        pass
-    return pipe.recv()
-
-
-def worker_timeout(timeout: float | None = None) -> float:
-    """Seconds an async worker may take to answer: ``timeout``, else ``$KPBENCH_WORKER_TIMEOUT``,
-    else ``DEFAULT_TIMEOUT``; ``math.inf`` waits forever."""
-    name = "timeout"
-    if timeout is None:
-        name, timeout = TIMEOUT_VARIABLE, os.environ.get(TIMEOUT_VARIABLE) or DEFAULT_TIMEOUT
-        with contextlib.suppress(ValueError):
-            timeout = float(timeout)
-    if isinstance(timeout, bool) or not isinstance(timeout, (int, float)) or not timeout > 0:
-        raise errors.InvalidArgumentError(
-            f"{name} {timeout!r} is not a positive number of seconds: use e.g. 120 (math.inf waits forever)"
-        )
-    return float(timeout)
 
 
 def make_vec(
@@ -116,110 +90,6 @@ def _autoreset_mode(mode: str | AutoresetMode) -> AutoresetMode:
     raise errors.InvalidArgumentError(f"autoreset_mode {mode!r} is not one of {list(AUTORESET_MODES)}")
 
 
-class _Buffers:
-    """Fixed-shape arrays in shared memory, one row per env."""
-
-    def __init__(self, context: mp.context.BaseContext, shapes: dict[str, tuple[tuple[int, ...], np.dtype]]) -> None:
-        self.shapes = shapes
-        self.raw = {
-            key: context.RawArray(ctypes.c_byte, int(np.prod(shape)) * np.dtype(dtype).itemsize or 1)
-            for key, (shape, dtype) in shapes.items()
-        }
-        self.attach()
-
-    def attach(self) -> None:
-        self.arrays = {
-            key: np.frombuffer(self.raw[key], dtype=dtype, count=int(np.prod(shape))).reshape(shape)
-            for key, (shape, dtype) in self.shapes.items()
-        }
-
-    def __getstate__(self) -> dict:
-        return {"shapes": self.shapes, "raw": self.raw}
-
-    def __setstate__(self, state: dict) -> None:
-        self.__dict__.update(state)
-        self.attach()
-
-
-class _Group:
-    """Some of the envs, stepped one after another by one process, writing into the buffers."""
-
-    def __init__(self, task_id: str, kwargs: dict, indices: list[int], buffers: _Buffers, same_step: bool) -> None:
-        self.indices = indices
-        self.arrays = buffers.arrays
-        self.envs = [make(task_id, **kwargs) for _ in indices]
-        self.autoreset = [False] * len(indices)
-        self.same_step = same_step
-
-    def _publish(self, index: int, observation, info: dict, reward: float, terminated: bool, truncated: bool) -> str:
-        arrays = self.arrays
-        arrays["observations"][index] = observation
-        arrays["rewards"][index] = reward
-        arrays["terminated"][index] = terminated
-        arrays["truncated"][index] = truncated
-        for key in _KEYS:
-            arrays[key][index] = info[key]
-        return info["texture"]
-
-    def step(self) -> list[str]:
-        outcomes, finals = [], []
-        for slot, env in enumerate(self.envs):
-            if self.autoreset[slot]:  # NEXT_STEP: the step after an episode's end resets it
-                view, info = env.reset_view()
-                outcomes.append((view, info, 0.0, False, False))
-                self.autoreset[slot] = False
-                continue
-            view, reward, terminated, truncated, info = env.step_view(self.arrays["actions"][self.indices[slot]])
-            if (terminated or truncated) and self.same_step:  # SAME_STEP: reset now, keep the last view
-                finals.append((slot, view))
-                view, info = env.reset_view()
-            else:
-                self.autoreset[slot] = terminated or truncated
-            outcomes.append((view, info, reward, terminated, truncated))
-        return self._publish_all(outcomes, finals)
-
-    def reset(self, arguments: list[tuple[int | None, dict | None]]) -> list[str]:
-        outcomes = []
-        for slot, (index, env) in enumerate(zip(self.indices, self.envs)):
-            seed, options = arguments[index]
-            view, info = env.reset_view(seed=seed, options=options)
-            outcomes.append((view, info, 0.0, False, False))
-            self.autoreset[slot] = False
-        return self._publish_all(outcomes)
-
-    def _publish_all(self, outcomes: list[tuple], finals: list[tuple[int, Any]] = ()) -> list[str]:
-        """Observations of the whole group in one provider call (one detector batch), then out;
-        ``finals``: (slot, view) of episodes that ended and were reset within this step."""
-        observations = self.envs[0].observe_batch([view for view, *_ in outcomes] + [view for _, view in finals])
-        for (slot, _), observation in zip(finals, observations[len(outcomes) :]):
-            self.arrays["final_observations"][self.indices[slot]] = observation
-        return [
-            self._publish(index, observation, info, reward, terminated, truncated)
-            for index, observation, (_, info, reward, terminated, truncated) in zip(
-                self.indices, observations, outcomes
-            )
-        ]
-
-    def call(self, name: str, args: tuple, kwargs: dict) -> list:
-        results = []
-        for env in self.envs:
-            attribute = getattr(env, name)
-            results.append(attribute(*args, **kwargs) if callable(attribute) else attribute)
-        return results
-
-    def close(self) -> None:
-        for env in self.envs:
-            env.close()
-
-
-def _one_thread_per_worker() -> None:
-    """A worker is one core's share of the envs; a detector's intra-op threads in it would only
-    contend with the other processes."""
-    torch = sys.modules.get("torch")
-    if torch is not None:
-        torch.set_num_threads(1)
-
-
 @contextlib.contextmanager
 def _one_thread_while_workers_run():
     """The caller's share of a step is one core's too: its torch threads (a detector's) would
@@ -234,89 +104,6 @@ def _one_thread_while_workers_run():
     finally:
         if threads > 1:
             torch.set_num_threads(threads)
-
-
-def _worker(task_id: str, kwargs: dict, indices: list[int], buffers: _Buffers, same_step: bool, pipe) -> None:
-    group = None
-    with contextlib.suppress(*_LOST):  # the caller is gone: nobody is left to answer
-        while True:
-            command, argument = _receive(pipe)
-            try:
-                if command == "make":
-                    group = _Group(task_id, kwargs, indices, buffers, same_step)
-                    _one_thread_per_worker()
-                    reply = None
-                elif command == "close":
-                    if group is not None:
-                        group.close()
-                    pipe.send(("ok", None))
-                    return
-                else:
-                    reply = getattr(group, command)(*argument)
-                pipe.send(("ok", reply))
-            except Exception as error:  # sent back whole so that the caller sees the worker's message
-                pipe.send(("error", (type(error).__name__, str(error))))
-
-
-class _Worker:
-    """The caller's end of one worker process: a reply within a deadline, or a ``WorkerError``
-    naming the worker, whether it died (its exit code) or stopped answering."""
-
-    def __init__(self, number: int, task_id: str, process: mp.process.BaseProcess, pipe) -> None:
-        self.number, self.task_id, self.process, self.pipe = number, task_id, process, pipe
-
-    def __str__(self) -> str:
-        return f"{self.task_id} worker {self.number} (pid {self.process.pid})"
-
-    def send(self, message: tuple) -> None:
-        """Sends ``message``; raises ``WorkerError`` if the worker is gone."""
-        try:
-            self.pipe.send(message)
-        except _LOST:
-            raise self.died() from None
-
-    def receive(self, command: str, deadline: float, seconds: float) -> tuple[str, Any]:
-        """The worker's reply to ``command``, waited for until ``deadline`` (``time.monotonic``);
-        raises ``WorkerError`` if the worker died or did not answer within ``seconds``."""
-        spin = time.perf_counter() + SPIN_SECONDS
-        try:
-            while not self.pipe.poll(0) and time.perf_counter() < spin:
-                pass
-            remaining = deadline - time.monotonic()
-            if not self.pipe.poll(None if math.isinf(remaining) else max(remaining, 0.0)):
-                raise errors.WorkerError(
-                    f"{self} did not answer {command!r} within {seconds:g} s (stopped or hung): close the vector "
-                    f"env and make a new one; if its steps are this slow, raise make_vec(..., timeout=) or "
-                    f"${TIMEOUT_VARIABLE}"
-                )
-            return self.pipe.recv()
-        except _LOST:
-            raise self.died() from None
-
-    def died(self) -> errors.WorkerError:
-        """The error of a worker whose pipe broke, with its exit code."""
-        self.process.join(timeout=1)  # the exit code is known once the process is reaped
-        code, hint = self.process.exitcode, ""
-        if code is None:
-            how = "closed its pipe but still runs"
-        elif code < 0:
-            name = signal.Signals(-code).name if -code in signal.valid_signals() else f"signal {-code}"
-            how = f"was killed by {name} (exit code {code})"
-            hint = " (a SIGKILL nobody sent is usually the out-of-memory killer)" if code == -signal.SIGKILL else ""
-        else:
-            how = f"exited with code {code}"
-        return errors.WorkerError(f"{self} {how}: the vector env cannot go on; close it and make a new one{hint}")
-
-    def end(self, deadline: float) -> None:
-        """Waits for the worker to exit until ``deadline``, then terminates it, then kills it (a
-        stopped process acts on SIGKILL only); closes the pipe."""
-        self.process.join(max(deadline - time.monotonic(), 0.0))
-        for stop in (self.process.terminate, self.process.kill):
-            if self.process.exitcode is not None:
-                break
-            stop()
-            self.process.join(1)
-        self.pipe.close()
 
 
 class ProcessVectorEnv(gym.vector.VectorEnv):
@@ -362,33 +149,33 @@ class ProcessVectorEnv(gym.vector.VectorEnv):
             "rewards": ((n,), np.float64),
             "terminated": ((n,), np.bool_),
             "truncated": ((n,), np.bool_),
-            **{key: ((n, *info[key].shape), info[key].dtype) for key in _KEYS},
+            **{key: ((n, *info[key].shape), info[key].dtype) for key in INFO_KEYS},
         }
         processes = min(n, processes or os.cpu_count() or 1)
         groups = [list(map(int, g)) for g in np.array_split(np.arange(n), processes)]
         context = mp.get_context(START_METHOD)
-        self._buffers = _Buffers(context, shapes)
+        self._buffers = Buffers(context, shapes)
         self._textures = np.full(n, info["texture"], dtype=object)
         self._order = [i for g in groups[1:] for i in g]  # envs in the order workers report them
-        self._workers: list[_Worker] = []
-        self._local: _Group | None = None
+        self._workers: list[Worker] = []
+        self._local: Group | None = None
         self._broken: str | None = None  # the WorkerError that made these envs unusable
         self.closed = False
         try:
             for number, indices in enumerate(groups[1:], start=1):
                 parent, child = context.Pipe()
                 process = context.Process(
-                    target=_worker,
+                    target=worker_main,
                     args=(self.task_spec.id, kwargs, indices, self._buffers, same_step, child),
                     daemon=True,
                     name=f"kpbench-{self.task_spec.id}-{indices[0]}",
                 )
                 process.start()
                 child.close()
-                self._workers.append(_Worker(number, self.task_spec.id, process, parent))
+                self._workers.append(Worker(number, self.task_spec.id, process, parent))
             for worker in self._workers:
                 worker.send(("make", None))
-            self._local = _Group(self.task_spec.id, kwargs, groups[0], self._buffers, same_step)
+            self._local = Group(self.task_spec.id, kwargs, groups[0], self._buffers, same_step)
             self._gather("make", max(self._timeout, START_TIMEOUT))
         except BaseException:  # no worker outlives an env that was never returned
             self.close()
@@ -428,7 +215,7 @@ class ProcessVectorEnv(gym.vector.VectorEnv):
                 self._local.close()
         finally:
             for worker in self._workers:
-                with contextlib.suppress(*_LOST, OSError):  # a dead worker is ended below all the same
+                with contextlib.suppress(*LOST, OSError):  # a dead worker is ended below all the same
                     worker.pipe.send(("close", None))
             deadline = time.monotonic() + min(self._timeout, CLOSE_TIMEOUT)
             for worker in self._workers:
@@ -481,7 +268,7 @@ class ProcessVectorEnv(gym.vector.VectorEnv):
         a = self._buffers.arrays
         infos: dict[str, Any] = {}
         mask = np.ones(self.num_envs, dtype=bool)
-        for key in _KEYS:
+        for key in INFO_KEYS:
             infos[key], infos[f"_{key}"] = a[key].copy(), mask
         infos["texture"], infos["_texture"] = self._textures.copy(), mask
         terminated, truncated = a["terminated"].copy(), a["truncated"].copy()

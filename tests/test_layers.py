@@ -16,12 +16,13 @@ FLOORS = {
     "observations": 4,
     "registry": 5,
     "env": 6,
-    "vector": 7,
-    **dict.fromkeys(("loops", "rollout"), 8),  # timed env loops of the benches; episodes as pictures
-    **dict.fromkeys(("datasets", "rl", "bench"), 9),  # consumers of envs
-    **dict.fromkeys(("detector", "scoring"), 10),  # detector training reads datasets; scoring runs policies
-    "env_cli": 11,
-    "cli": 12,  # assembles every package's commands
+    "workers": 7,  # the two ends of the async vector env's worker processes
+    "vector": 8,
+    **dict.fromkeys(("loops", "rollout"), 9),  # timed env loops of the benches; episodes as pictures
+    **dict.fromkeys(("datasets", "rl", "bench"), 10),  # consumers of envs
+    **dict.fromkeys(("detector", "scoring"), 11),  # detector training reads datasets; scoring runs policies
+    "env_cli": 12,
+    "cli": 13,  # assembles every package's commands
 }
 
 

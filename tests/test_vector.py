@@ -10,7 +10,7 @@ from gymnasium.vector import AutoresetMode
 
 import kpbench
 from kpbench.errors import InvalidActionError, InvalidArgumentError, WorkerError
-from kpbench.vector import DEFAULT_TIMEOUT, TIMEOUT_VARIABLE, worker_timeout
+from kpbench.workers import DEFAULT_TIMEOUT, TIMEOUT_VARIABLE, worker_timeout
 
 from conftest import random_actions
 
