@@ -1,11 +1,21 @@
 """From submission files to scored tracks: load and validate every file (a broken one is listed
 as rejected and never stops the others), group results by track, score each method in each track.
+
+Which submissions are references (the PPO that P(> PPO joints) compares with, and whose simulator
+versions the others are checked against) is kpbench's decision, not a submission's: the listing
+``references.json`` beside the submissions folder (``leaderboard/references.json``) maps each
+reference file's name to the sha256 of its bytes, and ``kpbench reference-submission`` records
+there what it writes. A file saying ``"reference": true`` that the listing does not name with
+that content is rejected: it claims what it is not, and scoring it as a normal entry would hide
+a stale reference (then no entry would get a P(> PPO joints)).
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import os
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -13,8 +23,12 @@ from typing import Any
 import numpy as np
 
 from kpbench import registry, software
+from kpbench.errors import KpbenchError, WriteError
+from kpbench.fileio import file_sha256, write_json_atomic
 from kpbench.scoring import metrics
 from kpbench.scoring.schema import Track, track_of, validate
+
+REFERENCES_FILE = "references.json"
 
 
 @dataclass
@@ -22,16 +36,12 @@ class Submission:
     path: Path
     data: dict[str, Any]
     sha256: str
+    is_reference: bool = False  # listed in references.json with this sha256 (see the module's docstring)
 
     @property
     def method(self) -> str:
         """The submission's method name."""
         return self.data["method"]
-
-    @property
-    def is_reference(self) -> bool:
-        """Whether this submission is one of kpbench's reference baselines."""
-        return bool(self.data.get("reference"))
 
     @property
     def software(self) -> dict[str, str | None]:
@@ -62,8 +72,61 @@ class Entry:
         return bool(self.verified) and all(v == "verified" for v in self.verified.values())
 
 
-def load(paths: list[Path]) -> tuple[list[Submission], list[Rejected]]:
-    """The valid submissions among ``paths``, and the rejected ones with their problems."""
+def references_path(submissions: str | os.PathLike) -> Path:
+    """The reference listing of the submissions folder ``submissions``: ``references.json`` in
+    the folder above it, beside ``verification.json``."""
+    return Path(submissions).parent / REFERENCES_FILE
+
+
+def read_references(listing: str | os.PathLike) -> dict[str, str]:
+    """File name -> sha256 of each reference submission in ``listing`` (empty if there is none)."""
+    listing = Path(listing)
+    if not listing.exists():
+        return {}
+    try:
+        data = json.loads(listing.read_text())
+    except (OSError, ValueError) as error:
+        raise KpbenchError(
+            f"{listing}: not readable ({error}); regenerate it with kpbench reference-submission"
+        ) from None
+    if not (isinstance(data, dict) and all(isinstance(v, str) for v in data.values())):
+        raise KpbenchError(
+            f"{listing}: must map file names to sha256s; regenerate it with kpbench reference-submission"
+        )
+    return data
+
+
+def record_reference(path: str | os.PathLike, listing: str | os.PathLike) -> dict[str, str]:
+    """Records the submission at ``path`` (its file name and the sha256 of its bytes) as a
+    reference in ``listing``; returns the updated listing."""
+    references = {**read_references(listing), Path(path).name: file_sha256(path)}
+    try:
+        write_json_atomic(listing, dict(sorted(references.items())), end="\n")
+    except OSError as error:
+        raise WriteError(
+            f"cannot record the reference in {listing} ({error}); name another with --references"
+        ) from None
+    return references
+
+
+def _reference_problem(path: Path, data: dict, sha256: str, references: Mapping[str, str]) -> str | None:
+    if data.get("reference") is not True or references.get(path.name) == sha256:
+        return None
+    if path.name in references:
+        return (
+            f"{path.name}: reference: not the content {REFERENCES_FILE} records for it (sha256 differs); "
+            "maintainers: regenerate it with kpbench reference-submission, which records it"
+        )
+    return (
+        f'{path.name}: reference: "reference": true is kept for kpbench\'s own reference submissions '
+        f"(listed in {REFERENCES_FILE}); remove the field"
+    )
+
+
+def load(paths: list[Path], references: Mapping[str, str] | None = None) -> tuple[list[Submission], list[Rejected]]:
+    """The valid submissions among ``paths``, and the rejected ones with their problems.
+    ``references``: file name -> sha256 of the reference submissions (``read_references``)."""
+    references = references or {}
     accepted, rejected = [], []
     for path in sorted(paths):
         try:
@@ -72,11 +135,13 @@ def load(paths: list[Path]) -> tuple[list[Submission], list[Rejected]]:
         except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
             rejected.append(Rejected(path, [f"{path.name}: not readable JSON ({error})"]))
             continue
+        sha256 = hashlib.sha256(raw).hexdigest()
         problems = validate(data, path.name)
-        if problems:
-            rejected.append(Rejected(path, problems))
+        claim = None if problems else _reference_problem(path, data, sha256, references)
+        if problems or claim:
+            rejected.append(Rejected(path, problems or [claim]))
         else:
-            accepted.append(Submission(path, data, hashlib.sha256(raw).hexdigest()))
+            accepted.append(Submission(path, data, sha256, references.get(path.name) == sha256))
     return accepted, rejected
 
 
@@ -92,7 +157,8 @@ def score(
 ) -> dict[Track, list[Entry]]:
     """Tracks -> entries sorted by IQM (best first). ``verification``: submission sha256 -> task
     id -> status. The probability of improvement compares each entry with the reference PPO
-    (submissions marked ``"reference": true``) on the joints twins of its tasks, same budget track."""
+    (the submissions ``load`` found listed as references) on the joints twins of its tasks, same
+    budget track."""
     tracks: dict[Track, dict[str, Entry]] = {}
     for submission in submissions:
         for task_id, result in submission.data["results"].items():

@@ -26,8 +26,9 @@ def run(
     submissions: str | None = None,
 ) -> None:
     """Scores ``files`` (default: every JSON in ``submissions``, default ``leaderboard/submissions``)
-    into the board at ``out``. Verification marks are read from the folder above ``submissions``
-    and from ``out``; ``verify`` re-runs the policies and writes the marks to ``out``."""
+    into the board at ``out``. References are the files ``references.json`` above ``submissions``
+    lists; verification marks are read from that folder and from ``out``; ``verify`` re-runs the
+    policies and writes the marks to ``out``."""
     from kpbench.scoring import board, render
     from kpbench.scoring import verify as verification
     from kpbench.scoring.metrics import BOOTSTRAP_REPS
@@ -38,7 +39,7 @@ def run(
     paths = [Path(f) for f in files] or sorted(folder.glob("*.json"))
     if not paths:
         raise KpbenchError(f"no submissions given and none in {folder} (pass files or --submissions DIR)")
-    accepted, rejected = board.load(paths)
+    accepted, rejected = board.load(paths, board.read_references(board.references_path(folder)))
     for r in rejected:
         for problem in r.problems:
             print(f"rejected: {problem}", file=sys.stderr)
@@ -59,10 +60,12 @@ def _score(args: argparse.Namespace) -> None:
 
 
 def _reference(args: argparse.Namespace) -> None:
+    from kpbench.scoring.board import references_path
     from kpbench.scoring.reference import submission
 
-    data = submission(args.results, args.out, args.budget)
-    print(f"wrote {args.out}: {len(data['results'])} task(s)")
+    listing = args.references or references_path(Path(args.out).parent)
+    data = submission(args.results, args.out, args.budget, listing)
+    print(f"wrote {args.out}: {len(data['results'])} task(s); recorded it as a reference in {listing}")
 
 
 def add_commands(commands) -> None:
@@ -78,7 +81,7 @@ def add_commands(commands) -> None:
         "--submissions",
         metavar="DIR",
         help=f"folder of submissions to score when no files are given (default {SUBMISSIONS}); "
-        "verification marks are read from the folder above it",
+        "references (references.json) and verification marks are read from the folder above it",
     )
     p.add_argument("--out", default="leaderboard", help="where to write the board (default leaderboard)")
     p.add_argument("--verify", action="store_true", help="re-run submitted ONNX policies on held-out seeds")
@@ -97,5 +100,12 @@ def add_commands(commands) -> None:
     )
     p.add_argument("--results", default="baselines/results")
     p.add_argument("--out", default="leaderboard/submissions/kpbench-ppo.json")
+    p.add_argument(
+        "--references",
+        metavar="FILE",
+        help="the reference listing to record the written file in (default: references.json in the "
+        "folder above --out's, leaderboard/references.json): the board takes as references only "
+        "the files listed there",
+    )
     p.add_argument("--budget", type=int, help="env steps to take each seed's evaluation at (default: the final one)")
     p.set_defaults(run=_reference)

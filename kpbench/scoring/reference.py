@@ -4,7 +4,10 @@ By default each task at its final budget, with the ONNX policies (so it can be v
 ``budget``, the tasks whose runs went further, taken at their evaluation at ``budget`` env steps:
 with a fixed learning rate and nothing else tied to the run length, a 1M-step run's policy at 300k
 is what a 300k-step run with the same seed would have produced. These have no policies (only
-final ones are kept), and let shorter-budget entries be compared with PPO at their own budget."""
+final ones are kept), and let shorter-budget entries be compared with PPO at their own budget.
+
+The board takes a file as a reference only if ``leaderboard/references.json`` lists its name and
+sha256 (``board.load``); ``submission`` records what it writes there when given the listing."""
 
 from __future__ import annotations
 
@@ -16,6 +19,7 @@ from pathlib import Path
 from kpbench import registry, software
 from kpbench.errors import KpbenchError, MissingFileError
 from kpbench.fileio import write_json_atomic
+from kpbench.scoring.board import record_reference
 from kpbench.scoring.schema import MIN_SEEDS, SCHEMA_VERSION
 
 METHOD = "PPO (rsl-rl, the study's Table 1)"
@@ -34,10 +38,17 @@ def common_software(results: list[dict]) -> dict[str, str | None]:
     return versions
 
 
-def submission(results: str | os.PathLike, out: str | os.PathLike, budget: int | None = None) -> dict:
+def submission(
+    results: str | os.PathLike,
+    out: str | os.PathLike,
+    budget: int | None = None,
+    references: str | os.PathLike | None = None,
+) -> dict:
     """Writes the reference submission for ``budget`` env steps (default: each task's final
-    budget, with policies) to ``out``; policy paths are relative to ``out``'s folder. Tasks at an
-    older version than the newest are left out, as the leaderboard would reject them."""
+    budget, with policies) to ``out``, and records it in the reference listing ``references``
+    (if given; ``board.references_path``); returns the submission. Policy paths are relative to
+    ``out``'s folder. Tasks at an older version than the newest are left out, as the
+    leaderboard would reject them."""
     out = Path(out)
     if not Path(results).is_dir():
         raise MissingFileError(f"{results}: no such folder (expected result files, from kpbench baselines collect)")
@@ -82,4 +93,6 @@ def submission(results: str | os.PathLike, out: str | os.PathLike, budget: int |
         "results": entries,
     }
     write_json_atomic(out, data, end="\n")
+    if references is not None:
+        record_reference(out, references)
     return data

@@ -2,6 +2,8 @@ import json
 
 import pytest
 
+from kpbench.scoring import board
+
 
 def submission(method="PPO", results=None, steps=1_000_000, **extra) -> dict:
     """A valid submission: ``results`` maps task ids to per-seed returns."""
@@ -20,6 +22,11 @@ def submission(method="PPO", results=None, steps=1_000_000, **extra) -> dict:
     }
 
 
+def load(*paths):
+    """``board.load`` of ``paths`` with the reference listing of their folder."""
+    return board.load(list(paths), board.read_references(board.references_path(paths[0].parent)))
+
+
 @pytest.fixture
 def write(tmp_path):
     def write(name: str, data) -> object:
@@ -29,3 +36,15 @@ def write(tmp_path):
         return path
 
     return write
+
+
+@pytest.fixture
+def reference(write):
+    """Writes a reference submission and records it in the listing, as kpbench reference-submission does."""
+
+    def reference(name: str, data) -> object:
+        path = write(name, {**data, "reference": True})
+        board.record_reference(path, board.references_path(path.parent))
+        return path
+
+    return reference

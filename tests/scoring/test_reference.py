@@ -2,7 +2,10 @@ import json
 
 import pytest
 
+from kpbench.cli import main
 from kpbench.errors import KpbenchError
+from kpbench.fileio import file_sha256
+from kpbench.scoring import board
 from kpbench.scoring.reference import submission
 from kpbench.scoring.schema import validate
 
@@ -52,3 +55,17 @@ def test_results_made_on_two_simulators_cannot_be_one_reference_entry(tmp_path):
     with pytest.raises(KpbenchError, match=r"made with mujoco 3\.3\.0, 4\.0\.1: re-run them on one"):
         submission(results, tmp_path / "ppo.json")
     assert not (tmp_path / "ppo.json").exists()
+
+
+def test_reference_submission_records_what_it_writes_and_the_board_takes_it_as_the_reference(tmp_path, capsys):
+    results = tmp_path / "baselines" / "results"
+    _results(results, "cheetah-joints-v0", 1_000_000, [(100, 500), (120, 520), (90, 480)])
+    out = tmp_path / "leaderboard" / "submissions" / "ppo.json"
+    assert main(["reference-submission", "--results", str(results), "--out", str(out)]) == 0
+    listing = tmp_path / "leaderboard" / "references.json"
+    assert f"recorded it as a reference in {listing}" in capsys.readouterr().out
+    assert board.read_references(listing) == {"ppo.json": file_sha256(out)}
+    _results(results, "cheetah-joints-v0", 1_000_000, [(100, 600), (120, 620), (90, 580)])  # new runs
+    assert main(["reference-submission", "--results", str(results), "--out", str(out)]) == 0
+    (ppo,), rejected = board.load([out], board.read_references(listing))
+    assert not rejected and ppo.is_reference and ppo.data["results"]["cheetah-joints-v0"]["seeds"][0]["return"] == 600

@@ -19,8 +19,8 @@ def _chromium(*args, timeout=120):
 
 
 @pytest.mark.skipif(CHROMIUM is None, reason="needs Debian's chromium (scripts/setup.sh installs it as root)")
-def test_the_page_opens_in_headless_chromium_and_its_screenshot_shows_the_table(write, tmp_path):
-    write("a.json", submission("Alpha", reference=True))
+def test_the_page_opens_in_headless_chromium_and_its_screenshot_shows_the_table(write, reference, tmp_path):
+    reference("a.json", submission("Alpha"))
     write("b.json", submission("Beta", {"cheetah-joints-v0": [900.0, 910, 920], "walker-joints-v0": [1.0, 2, 3]}))
     assert main(["score", "--reps", "200", "--submissions", str(tmp_path / "submissions"), "--out", str(tmp_path)]) == 0
     page = (tmp_path / "index.html").resolve().as_uri()
