@@ -13,7 +13,6 @@ a stale reference (then no entry would get a P(> PPO joints)).
 from __future__ import annotations
 
 import hashlib
-import json
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -25,7 +24,7 @@ import numpy as np
 from kpbench import registry, software
 from kpbench.errors import KpbenchError, WriteError
 from kpbench.fileio import file_sha256, write_json_atomic
-from kpbench.scoring import metrics
+from kpbench.scoring import metrics, reading
 from kpbench.scoring.schema import Track, track_of, validate
 
 REFERENCES_FILE = "references.json"
@@ -84,11 +83,9 @@ def read_references(listing: str | os.PathLike) -> dict[str, str]:
     if not listing.exists():
         return {}
     try:
-        data = json.loads(listing.read_text())
-    except (OSError, ValueError) as error:
-        raise KpbenchError(
-            f"{listing}: not readable ({error}); regenerate it with kpbench reference-submission"
-        ) from None
+        data, _ = reading.read(listing)
+    except reading.UnreadableSubmission as error:
+        raise KpbenchError(f"{listing}: {error}; regenerate it with kpbench reference-submission") from None
     if not (isinstance(data, dict) and all(isinstance(v, str) for v in data.values())):
         raise KpbenchError(
             f"{listing}: must map file names to sha256s; regenerate it with kpbench reference-submission"
@@ -130,14 +127,19 @@ def load(paths: list[Path], references: Mapping[str, str] | None = None) -> tupl
     accepted, rejected = [], []
     for path in sorted(paths):
         try:
-            raw = path.read_bytes()
-            data = json.loads(raw)
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-            rejected.append(Rejected(path, [f"{path.name}: not readable JSON ({error})"]))
+            data, raw = reading.read(path)
+        except reading.UnreadableSubmission as error:
+            rejected.append(Rejected(path, [f"{path.name}: {error}"]))
             continue
         sha256 = hashlib.sha256(raw).hexdigest()
-        problems = validate(data, path.name)
-        claim = None if problems else _reference_problem(path, data, sha256, references)
+        try:
+            problems = validate(data, path.name)
+            claim = None if problems else _reference_problem(path, data, sha256, references)
+        except Exception as error:  # a check that fails on one file must not stop the board
+            problems, claim = (
+                [f"{path.name}: kpbench could not check it ({type(error).__name__}); please report it"],
+                None,
+            )
         if problems or claim:
             rejected.append(Rejected(path, problems or [claim]))
         else:

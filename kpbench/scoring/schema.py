@@ -21,12 +21,17 @@ warns where they differ from the reference entries' (a MuJoCo release can change
 
 ``return``: the mean evaluation return of that training seed (dm_control scale, 0-1000). Results on
 ``*-textured-heldout`` ids form the generalization track and must say ``trained_on`` the
-``*-textured`` twin. ``validate`` reports every problem at once, each naming the file and field.
+``*-textured`` twin. ``reference`` (optional, boolean) is kpbench's own: the board accepts
+``true`` only from the files ``leaderboard/references.json`` lists (``board.load``). Text fields,
+lists and counts have limits (``TEXT_LIMITS``, ``MAX_*`` below) so that no file can stall the
+board; ``kpbench.scoring.reading`` limits the file itself. ``validate`` reports every problem at
+once (the first ``MAX_PROBLEMS``), each naming the file and field.
 """
 
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 from typing import Any
 
@@ -40,6 +45,15 @@ MAX_RETURN = 1000.0
 BUDGETS = {"300k": 300_000, "1M": 1_000_000}
 # Background -> the track family it is scored in; the generalization track scores *-textured-heldout.
 FAMILIES = {"black": "black", "textured": "textured", "textured-heldout": "generalization", "default": "default"}
+MAX_SEEDS = 100
+MAX_TASKS = 100  # more than kpbench registers
+MAX_AUTHORS = 50
+MAX_CURVE_POINTS = 1_000
+MAX_PROBLEMS = 50  # reported per file: enough to fix, never a page of thousands
+# Characters per text field: a method name must fit a table cell and a plot's axis.
+TEXT_LIMITS = {"method": 100, "authors": 100, "code_url": 500, "description": 2_000}
+MAX_ID_LENGTH = 100  # task ids (and trained_on)
+MAX_PATH_LENGTH = 500  # seeds[i].policy
 TOP_LEVEL = {
     "schema_version": int,
     "method": str,
@@ -81,8 +95,33 @@ def _type_name(kind) -> str:
     return {int: "an integer", str: "a string", list: "a list", dict: "an object", float: "a number"}[kind]
 
 
+def _shown(value: Any) -> str:
+    """``repr(value)``, cut short: a problem message never repeats a megabyte of the file."""
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+# Newlines, tabs and other control characters, and Unicode's line and paragraph separators.
+_NOT_ONE_LINE = re.compile(r"[\x00-\x1f\x7f-\x9f\u2028\u2029]")
+
+
+def _key(name: str) -> str:
+    """A task id as a problem's field names it: as given, or quoted and cut short if unusual."""
+    return name if len(name) <= MAX_ID_LENGTH and not _NOT_ONE_LINE.search(name) else _shown(name)
+
+
+def _text_problem(value: str, limit: int, one_line: bool = True) -> str | None:
+    if len(value) > limit:
+        return f"{len(value):,} characters; at most {limit:,}"
+    if one_line and _NOT_ONE_LINE.search(value):
+        return "must be one line: no newlines, tabs or other control characters"
+    return None
+
+
 def validate(data: Any, source: str) -> list[str]:
-    """Every problem of a submission, as ``"<source>: <field>: <what is wrong>; <the fix>"``."""
+    """Every problem of a submission (the first ``MAX_PROBLEMS``, then how many more), each as
+    ``"<source>: <field>: <what is wrong>; <the fix>"``; empty if it is valid. ``data`` is as
+    ``reading.parse`` gives it (numbers bounded)."""
     problems: list[str] = []
 
     def problem(field: str, message: str) -> None:
@@ -95,20 +134,42 @@ def validate(data: Any, source: str) -> list[str]:
             problem(key, "missing field")
         elif not isinstance(data[key], kind) or isinstance(data[key], bool):
             problem(key, f"must be {_type_name(kind)}, got {type(data[key]).__name__}")
+        elif key in TEXT_LIMITS and kind is str:
+            message = _text_problem(data[key], TEXT_LIMITS[key], one_line=key != "description")
+            if message:
+                problem(key, message)
     if data.get("schema_version") not in (None, SCHEMA_VERSION) and isinstance(data.get("schema_version"), int):
         problem("schema_version", f"is {data['schema_version']}; this scorer reads version {SCHEMA_VERSION}")
-    if isinstance(data.get("authors"), list) and not all(isinstance(a, str) for a in data["authors"]):
-        problem("authors", "must be a list of strings")
+    if isinstance(data.get("authors"), list):
+        _validate_authors(data["authors"], problem)
+    if "reference" in data and not isinstance(data["reference"], bool):
+        problem("reference", f"must be true or false, got {_shown(data['reference'])}; leave it out")
     if "software" in data:
         _validate_software(data["software"], problem)
     if isinstance(data.get("results"), dict):
         if not data["results"]:
             problem("results", "no results; give at least one task id")
-        for task_id, result in data["results"].items():
-            _validate_result(
-                task_id, result, lambda field, message, t=task_id: problem(f"results.{t}.{field}", message)
-            )
+        if len(data["results"]) > MAX_TASKS:
+            problem("results", f"{len(data['results'])} tasks; at most {MAX_TASKS}")
+        for task_id, result in list(data["results"].items())[:MAX_TASKS]:
+            field = f"results.{_key(task_id)}"
+            _validate_result(task_id, result, lambda name, message, f=field: problem(f"{f}.{name}", message))
+    if len(problems) > MAX_PROBLEMS:
+        more = len(problems) - MAX_PROBLEMS
+        problems = [*problems[:MAX_PROBLEMS], f"{source}: ... and {more:,} more problem(s); fix these first"]
     return problems
+
+
+def _validate_authors(authors: list, problem) -> None:
+    if len(authors) > MAX_AUTHORS:
+        problem("authors", f"{len(authors)} names; at most {MAX_AUTHORS}")
+    elif not all(isinstance(a, str) for a in authors):
+        problem("authors", "must be a list of strings")
+    else:
+        for i, name in enumerate(authors):
+            message = _text_problem(name, TEXT_LIMITS["authors"])
+            if message:
+                problem(f"authors[{i}]", message)
 
 
 MAX_VERSION_LENGTH = 64
@@ -120,22 +181,30 @@ def _validate_software(software: Any, problem) -> None:
     if not isinstance(software, dict):
         problem("software", f"must be an object; {fix}")
         return
+    if len(software) > MAX_VERSION_LENGTH:
+        problem("software", f"{len(software)} packages; at most {MAX_VERSION_LENGTH}")
+        return
     for name, version in software.items():
         if len(name) > MAX_VERSION_LENGTH or not (
             version is None or (isinstance(version, str) and len(version) <= MAX_VERSION_LENGTH)
         ):
             problem(
-                f"software.{name[:MAX_VERSION_LENGTH]}",
+                f"software.{_key(name)}",
                 f"must be a version string of at most {MAX_VERSION_LENGTH} characters; {fix}",
             )
 
 
 def _validate_result(task_id: str, result: Any, problem) -> None:
     task = None
-    try:
-        task = registry.spec(task_id)
-    except UnknownTaskError as error:
-        problem("task", f"unknown task id ({str(error).splitlines()[0]})")
+    if len(task_id) > MAX_ID_LENGTH:
+        problem("task", f"a task id of {len(task_id):,} characters; kpbench's ids are at most {MAX_ID_LENGTH}")
+    elif _NOT_ONE_LINE.search(task_id):
+        problem("task", f"unknown task id {_shown(task_id)}; `kpbench list` shows the ids")
+    else:
+        try:
+            task = registry.spec(task_id)
+        except UnknownTaskError as error:
+            problem("task", f"unknown task id ({str(error).splitlines()[0]})")
     if task is not None:
         if f"-v{task.version}" not in task_id:
             problem("task", f"give the versioned id, {task.id}")
@@ -148,13 +217,16 @@ def _validate_result(task_id: str, result: Any, problem) -> None:
     if steps is None:
         problem("env_steps", "missing field")
     elif not isinstance(steps, int) or isinstance(steps, bool) or steps <= 0:
-        problem("env_steps", f"must be a positive integer, got {steps!r}")
+        problem("env_steps", f"must be a positive integer, got {_shown(steps)}")
     elif budget_track(steps) is None:
         problem("env_steps", f"{steps:,} is above the largest track's limit ({max(BUDGETS.values()):,})")
     if task is not None and task.background == "textured-heldout":
         twin = task.id.replace("-textured-heldout-", "-textured-")
         if result.get("trained_on") != twin:
-            problem("trained_on", f"generalization results must be trained on {twin}, got {result.get('trained_on')!r}")
+            problem(
+                "trained_on",
+                f"generalization results must be trained on {twin}, got {_shown(result.get('trained_on'))}",
+            )
     seeds = result.get("seeds")
     if seeds is None:
         problem("seeds", "missing field")
@@ -164,6 +236,9 @@ def _validate_result(task_id: str, result: Any, problem) -> None:
         return
     if len(seeds) < MIN_SEEDS:
         problem("seeds", f"{len(seeds)} seed(s); at least {MIN_SEEDS} are required (5 or more recommended)")
+    if len(seeds) > MAX_SEEDS:
+        problem("seeds", f"{len(seeds)} seeds; at most {MAX_SEEDS}")
+        return
     seen: set = set()
     for i, entry in enumerate(seeds):
         _validate_seed(entry, seen, lambda field, message, i=i: problem(f"seeds[{i}].{field}", message))
@@ -177,21 +252,36 @@ def _validate_seed(entry: Any, seen: set, problem) -> None:
     if seed is None:
         problem("seed", "missing field")
     elif not isinstance(seed, int) or isinstance(seed, bool):
-        problem("seed", f"must be an integer, got {seed!r}")
+        problem("seed", f"must be an integer, got {_shown(seed)}")
     elif seed in seen:
-        problem("seed", f"duplicate seed {seed}; each training seed once")
+        problem("seed", f"duplicate seed {_shown(seed)}; each training seed once")
     else:
         seen.add(seed)
     if value is None:
         problem("return", "missing field")
     elif not isinstance(value, (int, float)) or isinstance(value, bool):
-        problem("return", f"must be a number, got {value!r}")
-    elif math.isnan(value):
+        problem("return", f"must be a number, got {_shown(value)}")
+    elif isinstance(value, float) and math.isnan(value):
         problem("return", "is NaN")
     elif not 0 <= value <= MAX_RETURN:
-        problem("return", f"{value} is outside [0, {MAX_RETURN:.0f}] (dm_control returns)")
-    if "policy" in entry and not isinstance(entry["policy"], str):
-        problem("policy", "must be a path (string) to an .onnx file, relative to the submission")
+        problem("return", f"{_shown(value)} is outside [0, {MAX_RETURN:.0f}] (dm_control returns)")
+    if "policy" in entry:
+        policy = entry["policy"]
+        if not isinstance(policy, str):
+            problem("policy", "must be a path (string) to an .onnx file, relative to the submission")
+        elif message := _text_problem(policy, MAX_PATH_LENGTH):
+            problem("policy", f"{message} (a path relative to the submission)")
     curve = entry.get("curve")
-    if curve is not None and not (isinstance(curve, list) and all(isinstance(p, list) and len(p) == 2 for p in curve)):
-        problem("curve", "must be a list of [env_steps, return] pairs")
+    if curve is not None:
+        if not (isinstance(curve, list) and all(_is_point(p) for p in curve)):
+            problem("curve", "must be a list of [env_steps, return] pairs of numbers")
+        elif len(curve) > MAX_CURVE_POINTS:
+            problem("curve", f"{len(curve):,} points; at most {MAX_CURVE_POINTS:,}")
+
+
+def _is_point(point: Any) -> bool:
+    return (
+        isinstance(point, list)
+        and len(point) == 2
+        and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in point)
+    )

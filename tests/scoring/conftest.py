@@ -32,7 +32,10 @@ def write(tmp_path):
     def write(name: str, data) -> object:
         path = tmp_path / "submissions" / name
         path.parent.mkdir(exist_ok=True)
-        path.write_text(data if isinstance(data, str) else json.dumps(data))
+        if isinstance(data, bytes):
+            path.write_bytes(data)
+        else:
+            path.write_text(data if isinstance(data, str) else json.dumps(data))
         return path
 
     return write

@@ -121,3 +121,39 @@ def test_the_documented_example_is_valid_and_the_json_schema_names_the_same_vers
     assert validate(json.loads((folder / "example_submission.json").read_text()), "example.json") == []
     schema = json.loads((folder / "submission.schema.json").read_text())
     assert schema["properties"]["schema_version"]["const"] == SCHEMA_VERSION
+
+
+def test_the_json_schema_states_the_limits_that_validate_and_reading_enforce():
+    import json
+    from pathlib import Path
+
+    from kpbench.scoring import reading, schema
+
+    folder = Path(__file__).resolve().parents[2] / "leaderboard"
+    properties = json.loads((folder / "submission.schema.json").read_text())["properties"]
+    assert {k: properties[k]["maxLength"] for k in ("method", "code_url", "description")} == {
+        k: schema.TEXT_LIMITS[k] for k in ("method", "code_url", "description")
+    }
+    assert properties["authors"]["maxItems"] == schema.MAX_AUTHORS
+    assert properties["authors"]["items"]["maxLength"] == schema.TEXT_LIMITS["authors"]
+    results = properties["results"]
+    assert (
+        results["maxProperties"] == schema.MAX_TASKS and results["propertyNames"]["maxLength"] == schema.MAX_ID_LENGTH
+    )
+    seeds = results["additionalProperties"]["properties"]["seeds"]
+    assert seeds["maxItems"] == schema.MAX_SEEDS
+    seed = seeds["items"]["properties"]
+    assert seed["seed"]["maximum"] == 10**reading.MAX_DIGITS - 1 == -seed["seed"]["minimum"]
+    assert seed["policy"]["maxLength"] == schema.MAX_PATH_LENGTH
+    assert seed["curve"]["maxItems"] == schema.MAX_CURVE_POINTS
+    assert properties["software"]["maxProperties"] == schema.MAX_VERSION_LENGTH
+
+
+def test_values_at_the_limits_are_valid():
+    from kpbench.scoring import schema
+
+    data = submission("m" * schema.TEXT_LIMITS["method"], description="d\n" * 1000, authors=["a" * 100] * 50)
+    data["results"]["walker-joints-v0"]["seeds"] = [
+        {"seed": i, "return": 1.0, "curve": [[1, 2.0]] * 1000} for i in range(schema.MAX_SEEDS)
+    ]
+    assert validate(data, "ok.json") == []
