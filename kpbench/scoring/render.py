@@ -1,12 +1,18 @@
 """The leaderboard's outputs: ``README.md`` (a table per track, sorted by IQM, with intervals and
 verified marks), ``index.html`` (one static page, no external assets: sortable tables, the charts
 inlined as SVG) and ``plots/`` (interval estimates per metric and per-task scores, PNG and SVG).
-Everything is a function of the submissions: the same files give byte-identical outputs."""
+Everything is a function of the submissions: the same files give byte-identical outputs.
+
+Text from submissions (method names, file names, the problems quoting them) is shown as plain
+text everywhere: backslash-escaped in Markdown, HTML-escaped in the page, and drawn without
+mathtext in the plots, so that no submission can add markup, a heading or a script."""
 
 from __future__ import annotations
 
 import html
 import io
+import re
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +26,25 @@ from kpbench.scoring.verify import TOLERANCE
 
 Board = dict[Track, list[Entry]]
 MARKS = {True: "✓", False: "-"}
+
+
+# Characters that would start Markdown markup (links, emphasis, code, HTML, math, table cells),
+# and the ones that would end the line: Markdown's blocks are lines.
+_MARKUP = re.compile(r"([\\`*_{}\[\]<>&|$~#!])")
+_LINE_BREAKS = re.compile(r"[\x00-\x1f\x7f-\x9f\u2028\u2029]")
+
+
+def md_text(text: str) -> str:
+    """``text`` as plain text in Markdown (GitHub's included), on one line and safe in a table cell."""
+    return _MARKUP.sub(r"\\\1", _LINE_BREAKS.sub(" ", text))
+
+
+def md_code(text: str) -> str:
+    """``text`` as a Markdown code span (nothing inside is markup), on one line."""
+    text = _LINE_BREAKS.sub(" ", text)
+    fence = "`" * (max(map(len, re.findall("`+", text)), default=0) + 1)
+    pad = " " if text.startswith("`") or text.endswith("`") else ""
+    return f"{fence}{pad}{text}{pad}{fence}"
 
 
 def _interval(value: tuple[float, float, float] | None) -> str:
@@ -37,19 +62,25 @@ def _seeds(entry: Entry) -> str:
 COLUMNS = ["rank", "method", *METRICS, "P(> PPO joints)", "tasks (seeds)", "simulator", "verified"]
 
 
-def _rows(entries: list[Entry]) -> list[list[str]]:
+def _rows(entries: list[Entry], text: Callable[[str], str] = str) -> list[list[str]]:
+    """The table's cells, the submissions' own text in them passed through ``text`` (an escape)."""
     return [
         [
             str(rank),
-            e.submission.method,
+            text(e.submission.method),
             *(_interval(e.metrics[name]) for name in METRICS),
             _probability(e.improvement),
             _seeds(e),
-            software.simulator_label(e.submission.software),
+            software.simulator_label({k: v if v is None else text(v) for k, v in e.submission.software.items()}),
             MARKS[e.all_verified],
         ]
         for rank, e in enumerate(entries, 1)
     ]
+
+
+def _table(entries: list[Entry]) -> list[str]:
+    lines = ["| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
+    return lines + ["| " + " | ".join(row) + " |" for row in _rows(entries, md_text)]
 
 
 def markdown(board: Board, rejected: list[Rejected], warnings: list[str] = ()) -> str:
@@ -66,21 +97,20 @@ def markdown(board: Board, rejected: list[Rejected], warnings: list[str] = ()) -
         "[SUBMITTING.md](SUBMITTING.md). Charts: [index.html](index.html), `plots/`.",
     ]
     for track, entries in board.items():
-        lines += ["", f"## {track.name}", "", "| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
-        lines += ["| " + " | ".join(row) + " |" for row in _rows(entries)]
+        lines += ["", f"## {track.name}", "", *_table(entries)]
         lines += ["", f"![{track.name}](plots/{track.slug}-intervals.png)"]
     lines += ["", "## Simulator versions", ""]
     lines.append(
         "Each entry's MuJoCo and dm_control, as its submission states them. Entries made with other "
         "versions than the reference entries':"
     )
-    lines += [""] + ([f"- ⚠ {w}" for w in warnings] or ["None."])
+    lines += [""] + ([f"- ⚠ {md_text(w)}" for w in warnings] or ["None."])
     lines += ["", "## Rejected submissions", ""]
     if not rejected:
         lines.append("None.")
     for r in rejected:
-        lines.append(f"- `{r.path.name}`:")
-        lines += [f"  - {p}" for p in r.problems]
+        lines.append(f"- {md_code(r.path.name)}:")
+        lines += [f"  - {md_text(p)}" for p in r.problems]
     return "\n".join(lines) + "\n"
 
 
@@ -101,6 +131,11 @@ def _save(figure, path: Path) -> str:
     return svg
 
 
+# Stable element ids (identical files run to run); submissions' text drawn as it is, never as
+# mathtext or TeX (a method named "$\alert{x}$" would stop the board, "$x^2$" become a formula).
+PLOT_STYLE = {"svg.hashsalt": "kpbench", "text.parse_math": False, "text.usetex": False}
+
+
 def plots(board: Board, folder: Path) -> dict[str, list[str]]:
     """Per track: interval estimates (a panel per metric) and per-task scores; returns SVGs."""
     import matplotlib
@@ -108,51 +143,48 @@ def plots(board: Board, folder: Path) -> dict[str, list[str]]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    plt.rcParams["svg.hashsalt"] = "kpbench"  # stable element ids: identical files run to run
-    svgs: dict[str, list[str]] = {}
-    for track, entries in board.items():
-        names = [e.submission.method for e in entries][::-1]
-        figure, axes = plt.subplots(1, len(METRICS), figsize=(3.2 * len(METRICS), 0.5 * len(entries) + 1.6))
-        for axis, metric in zip(axes, METRICS):
-            values = np.array([e.metrics[metric] for e in entries][::-1])
-            axis.hlines(range(len(entries)), values[:, 1], values[:, 2], linewidth=6, alpha=0.5)
-            axis.plot(values[:, 0], range(len(entries)), "k|", markersize=12)
-            axis.set_title(metric)
-            axis.set_yticks(range(len(entries)), names if axis is axes[0] else [""] * len(entries))
-            axis.set_xlabel("normalized score")
-            axis.grid(axis="x", alpha=0.3)
-        figure.suptitle(f"{track.name}: 95% stratified-bootstrap intervals")
-        figure.tight_layout()
-        interval_svg = _save(figure, folder / f"{track.slug}-intervals")
-        plt.close(figure)
+    with plt.rc_context(PLOT_STYLE):
+        return {track.slug: _track_plots(plt, track, entries, folder) for track, entries in board.items()}
 
-        tasks = sorted({t for e in entries for t in e.scores})
-        figure, axis = plt.subplots(figsize=(1.8 * len(tasks) + 3, 3.2))
-        width = 0.8 / len(entries)
-        for i, entry in enumerate(entries):
-            for j, task in enumerate(tasks):
-                if task in entry.scores:
-                    scores = entry.scores[task]
-                    x = j + (i - (len(entries) - 1) / 2) * width
-                    axis.bar(
-                        x,
-                        scores.mean(),
-                        width,
-                        color=f"C{i}",
-                        alpha=0.6,
-                        label=entry.submission.method if j == 0 else None,
-                    )
-                    axis.plot(np.full(len(scores), x), scores, "k.", markersize=4)
-        axis.set_xticks(range(len(tasks)), [t.rsplit("-v", 1)[0] for t in tasks])
-        axis.set_ylabel("normalized score (bars: mean, dots: seeds)")
-        axis.set_ylim(0, 100)
-        axis.legend(fontsize=8)
-        axis.set_title(f"{track.name}: per-task scores")
-        figure.tight_layout()
-        task_svg = _save(figure, folder / f"{track.slug}-tasks")
-        plt.close(figure)
-        svgs[track.slug] = [interval_svg, task_svg]
-    return svgs
+
+def _track_plots(plt, track: Track, entries: list[Entry], folder: Path) -> list[str]:
+    names = [e.submission.method for e in entries][::-1]
+    figure, axes = plt.subplots(1, len(METRICS), figsize=(3.2 * len(METRICS), 0.5 * len(entries) + 1.6))
+    for axis, metric in zip(axes, METRICS):
+        values = np.array([e.metrics[metric] for e in entries][::-1])
+        axis.hlines(range(len(entries)), values[:, 1], values[:, 2], linewidth=6, alpha=0.5)
+        axis.plot(values[:, 0], range(len(entries)), "k|", markersize=12)
+        axis.set_title(metric)
+        axis.set_yticks(range(len(entries)), names if axis is axes[0] else [""] * len(entries))
+        axis.set_xlabel("normalized score")
+        axis.grid(axis="x", alpha=0.3)
+    figure.suptitle(f"{track.name}: 95% stratified-bootstrap intervals")
+    figure.tight_layout()
+    interval_svg = _save(figure, folder / f"{track.slug}-intervals")
+    plt.close(figure)
+
+    tasks = sorted({t for e in entries for t in e.scores})
+    figure, axis = plt.subplots(figsize=(1.8 * len(tasks) + 3, 3.2))
+    width = 0.8 / len(entries)
+    handles = []  # one bar per entry, passed to the legend: it would drop labels starting with "_"
+    for i, entry in enumerate(entries):
+        bars = []
+        for j, task in enumerate(tasks):
+            if task in entry.scores:
+                scores = entry.scores[task]
+                x = j + (i - (len(entries) - 1) / 2) * width
+                bars.append(axis.bar(x, scores.mean(), width, color=f"C{i}", alpha=0.6))
+                axis.plot(np.full(len(scores), x), scores, "k.", markersize=4)
+        handles.append(bars[0])
+    axis.set_xticks(range(len(tasks)), [t.rsplit("-v", 1)[0] for t in tasks])
+    axis.set_ylabel("normalized score (bars: mean, dots: seeds)")
+    axis.set_ylim(0, 100)
+    axis.legend(handles, [e.submission.method for e in entries], fontsize=8)
+    axis.set_title(f"{track.name}: per-task scores")
+    figure.tight_layout()
+    task_svg = _save(figure, folder / f"{track.slug}-tasks")
+    plt.close(figure)
+    return [interval_svg, task_svg]
 
 
 PAGE_STYLE = """body{font-family:system-ui,sans-serif;margin:2em;color:#222;max-width:1400px}

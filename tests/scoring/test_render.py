@@ -1,3 +1,4 @@
+import html
 import re
 import shutil
 import subprocess
@@ -5,8 +6,11 @@ import subprocess
 import cv2
 import numpy as np
 import pytest
+from matplotlib.font_manager import findfont, get_font
 
 from kpbench.cli import main
+from kpbench.scoring import board, render
+from kpbench.scoring.render import COLUMNS
 
 from .conftest import submission
 
@@ -38,3 +42,44 @@ def test_the_page_opens_in_headless_chromium_and_its_screenshot_shows_the_table(
     assert lines >= 4, f"{lines} table lines in {shot}"
     header = (image[:, :, 0].astype(int) - image[:, :, 2] > 10).any(axis=1)  # the header's blue-grey fill
     assert header.any()
+
+
+INJECTION = "<script>alert(1)</script> | *b* [l](https://e.org) `c` $y$"
+
+
+def test_submission_text_is_plain_text_in_the_readme_and_the_page(write, tmp_path):
+    write("a.json", submission(INJECTION))
+    write("b<img src=x onerror=alert(1)>.json", submission("B", {"<b>x</b>": [1.0, 2, 3]}))
+    assert main(["score", "--reps", "20", "--submissions", str(tmp_path / "submissions"), "--out", str(tmp_path)]) == 2
+    readme = (tmp_path / "README.md").read_text()
+    assert "<script>" not in readme and "<b>" not in readme
+    (name,) = [line for line in readme.splitlines() if re.search(r"(?<!\\)<img", line)]
+    assert name == "- `b<img src=x onerror=alert(1)>.json`:"  # a code span: nothing in it is markup
+    (row,) = [line for line in readme.splitlines() if "alert(1)" in line and line.startswith("| 1 |")]
+    assert len(re.split(r"(?<!\\)\|", row)) == len(COLUMNS) + 2  # the method's pipe is no cell border
+    assert render.md_text(INJECTION) in row
+    page = (tmp_path / "index.html").read_text()
+    assert page.count("<script>") == 1 and "<img" not in page and "<b>" not in page  # the page's own script
+    assert html.escape(INJECTION) in page
+
+
+def test_a_line_break_in_submission_text_never_starts_a_markdown_block(tmp_path):
+    sneaky = "M\n## owned\r\n- item\u2028# more"
+    scored = board.score([board.Submission(tmp_path / "m.json", submission(sneaky), "0" * 64)], {}, reps=20)
+    rejected = [board.Rejected(tmp_path / f"{sneaky}.json", [f"{sneaky}: problem"])]
+    text = render.markdown(scored, rejected, [f"{sneaky}: warning"])
+    assert not [line for line in text.splitlines() if "owned" in line and not line.startswith(("|", "- ", "  - "))]
+    assert text.count("owned") == 4 and "`M ## owned  - item # more.json`" in text
+
+
+def test_method_names_are_drawn_as_plain_text_in_the_plots(write, tmp_path):
+    write("a.json", submission(r"$\alert{x}$"))  # not mathtext: it would stop the board
+    write("b.json", submission("$x^2$"))
+    write("c.json", submission("_hidden"))  # matplotlib's legend leaves out labels starting with "_"
+    assert main(["score", "--reps", "20", "--submissions", str(tmp_path / "submissions"), "--out", str(tmp_path)]) == 0
+    intervals = (tmp_path / "plots" / "joints-black-1M-intervals.svg").read_text()
+    tasks = (tmp_path / "plots" / "joints-black-1M-tasks.svg").read_text()
+    assert "<!-- $\\alert{x}$ -->" in intervals and "<!-- $x^2$ -->" in intervals
+    dollar = get_font(findfont("DejaVu Sans")).get_char_index(ord("$"))
+    assert f'id="DejaVuSans-{dollar:x}"' in intervals  # "$" drawn as a glyph, not read as math
+    assert all(f"<!-- {name} -->" in tasks for name in (r"$\alert{x}$", "$x^2$", "_hidden"))
