@@ -1,4 +1,5 @@
-"""The scoring script: ``python leaderboard/score.py [FILES...] [--verify]`` = ``kpbench score``."""
+"""The scoring script: ``python leaderboard/score.py [FILES...] [--verify]`` = ``kpbench score``
+with this folder's submissions, from any working directory."""
 
 import sys
 from pathlib import Path
@@ -8,6 +9,7 @@ from kpbench.cli import main
 if __name__ == "__main__":
     here = Path(__file__).resolve().parent
     arguments = sys.argv[1:]
-    if "--out" not in arguments:
-        arguments += ["--out", str(here)]
+    # the board is written beside its submissions (given files alone are only checked)
+    if "--submissions" not in arguments:
+        arguments += ["--submissions", str(here / "submissions")]
     sys.exit(main(["score", *arguments]))

@@ -4,7 +4,9 @@ and render the leaderboard."""
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
+import tempfile
 from pathlib import Path
 
 from kpbench.errors import KpbenchError
@@ -19,23 +21,28 @@ SUBMISSIONS = Path("leaderboard", "submissions")
 
 def run(
     files: list[str],
-    out: str,
+    out: str | None = None,
     verify: bool = False,
     episodes: int = 10,
     reps: int | None = None,
     submissions: str | None = None,
 ) -> None:
     """Scores ``files`` (default: every JSON in ``submissions``, default ``leaderboard/submissions``)
-    into the board at ``out``. References are the files ``references.json`` above ``submissions``
-    lists; verification marks are read from that folder and from ``out``; ``verify`` re-runs the
-    policies and writes the marks to ``out``."""
+    into the board at ``out`` (default: the folder above ``submissions``). Given ``files`` and no
+    ``out``, only checks them: prints their tables and writes nothing, so checking a file never
+    replaces the published board. References are the files ``references.json`` above
+    ``submissions`` lists; verification marks are read from that folder and from ``out``;
+    ``verify`` re-runs the policies and writes the marks to ``out`` (to a temporary folder when
+    only checking)."""
     from kpbench.scoring import board, render
     from kpbench.scoring import verify as verification
     from kpbench.scoring.metrics import BOOTSTRAP_REPS
 
     if reps is not None and reps <= 0:
         raise KpbenchError(f"--reps must be positive, got {reps}")
-    out_dir, folder = Path(out), Path(submissions) if submissions else SUBMISSIONS
+    folder = Path(submissions) if submissions else SUBMISSIONS
+    check_only = bool(files) and out is None
+    out_dir = folder.parent if out is None else Path(out)
     paths = [Path(f) for f in files] or sorted(folder.glob("*.json"))
     if not paths:
         raise KpbenchError(f"no submissions given and none in {folder} (pass files or --submissions DIR)")
@@ -43,16 +50,26 @@ def run(
     for r in rejected:
         for problem in r.problems:
             print(f"rejected: {problem}", file=sys.stderr)
-    marks = verification.load_marks([folder.parent, out_dir])
-    cache = verification.verify(accepted, out_dir, episodes, marks=marks) if verify else marks
+    marks = verification.load_marks([folder.parent] if check_only else [folder.parent, out_dir])
+    marks_dir = tempfile.TemporaryDirectory() if verify and check_only else contextlib.nullcontext(out_dir)
+    with marks_dir as where_marks_go:
+        cache = verification.verify(accepted, Path(where_marks_go), episodes, marks=marks) if verify else marks
     scored = board.score(accepted, verification.statuses(cache), reps=BOOTSTRAP_REPS if reps is None else reps)
     warnings = board.simulator_warnings(accepted)
     for warning in warnings:
         print(f"warning: {warning}", file=sys.stderr)
-    written = render.write(scored, rejected, out_dir, warnings)
-    print(f"scored {len(accepted)} submission(s) in {len(scored)} track(s); wrote {', '.join(map(str, written))}")
+    if check_only:
+        print(render.tables(scored), end="")
+        print(
+            f"checked {len(accepted)} submission(s) in {len(scored)} track(s); wrote nothing (--out DIR writes a board)"
+        )
+        where = "above"
+    else:
+        written = render.write(scored, rejected, out_dir, warnings)
+        print(f"scored {len(accepted)} submission(s) in {len(scored)} track(s); wrote {', '.join(map(str, written))}")
+        where = f"above and in {out_dir}/README.md"
     if rejected:
-        raise RejectedSubmissions(f"{len(rejected)} submission(s) rejected (reasons above and in {out_dir}/README.md)")
+        raise RejectedSubmissions(f"{len(rejected)} submission(s) rejected (reasons {where})")
 
 
 def _score(args: argparse.Namespace) -> None:
@@ -76,14 +93,24 @@ def add_commands(commands) -> None:
         description="Validate every submission (all problems at once), optionally re-evaluate their ONNX "
         "policies, score tracks with rliable's metrics, and write README.md, index.html and plots/.",
     )
-    p.add_argument("files", nargs="*", help="submission files (default: every JSON in --submissions)")
+    p.add_argument(
+        "files",
+        nargs="*",
+        help="submission files to check: their tables are printed, nothing is written unless --out is "
+        "given (default: every JSON in --submissions, scored into the board)",
+    )
     p.add_argument(
         "--submissions",
         metavar="DIR",
         help=f"folder of submissions to score when no files are given (default {SUBMISSIONS}); "
         "references (references.json) and verification marks are read from the folder above it",
     )
-    p.add_argument("--out", default="leaderboard", help="where to write the board (default leaderboard)")
+    p.add_argument(
+        "--out",
+        metavar="DIR",
+        help="where to write the board (default: the folder above --submissions, leaderboard; "
+        "with FILES, nothing is written unless --out is given)",
+    )
     p.add_argument("--verify", action="store_true", help="re-run submitted ONNX policies on held-out seeds")
     p.add_argument("--episodes", type=int, default=10, help="episodes per policy when verifying (default 10)")
     p.add_argument(

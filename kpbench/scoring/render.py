@@ -83,6 +83,14 @@ def _table(entries: list[Entry]) -> list[str]:
     return lines + ["| " + " | ".join(row) + " |" for row in _rows(entries, md_text)]
 
 
+def tables(board: Board) -> str:
+    """Each track's heading and table, as Markdown (what ``kpbench score FILE`` prints)."""
+    lines = []
+    for track, entries in board.items():
+        lines += [f"## {track.name}", "", *_table(entries), ""]
+    return "\n".join(lines)
+
+
 def markdown(board: Board, rejected: list[Rejected], warnings: list[str] = ()) -> str:
     """The board as the leaderboard's README.md."""
     lines = [
