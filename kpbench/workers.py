@@ -34,6 +34,7 @@ LOST = (EOFError, BrokenPipeError, ConnectionResetError)  # what a pipe raises w
 
 
 def receive(pipe):
+    """The next message on ``pipe``, polled briefly before blocking (a wake-up costs as much as a reply)."""
     deadline = time.perf_counter() + SPIN_SECONDS
     while not pipe.poll(0) and time.perf_counter() < deadline:
         pass
@@ -67,6 +68,7 @@ class Buffers:
         self.attach()
 
     def attach(self) -> None:
+        """Maps the shared arrays into this process (after unpickling in a worker)."""
         self.arrays = {
             key: np.frombuffer(self.raw[key], dtype=dtype, count=int(np.prod(shape))).reshape(shape)
             for key, (shape, dtype) in self.shapes.items()
@@ -101,6 +103,7 @@ class Group:
         return info["texture"]
 
     def step(self) -> list[str]:
+        """Steps every env of the group with its row of the shared actions; returns their texture ids."""
         outcomes, finals = [], []
         for slot, env in enumerate(self.envs):
             if self.autoreset[slot]:  # NEXT_STEP: the step after an episode's end resets it
@@ -118,6 +121,7 @@ class Group:
         return self._publish_all(outcomes, finals)
 
     def reset(self, arguments: list[tuple[int | None, dict | None]]) -> list[str]:
+        """Resets every env of the group with its (seed, options); returns their texture ids."""
         outcomes = []
         for slot, (index, env) in enumerate(zip(self.indices, self.envs)):
             seed, options = arguments[index]
@@ -140,6 +144,7 @@ class Group:
         ]
 
     def call(self, name: str, args: tuple, kwargs: dict) -> list:
+        """Each env's attribute ``name``, called with ``args`` and ``kwargs`` if it is callable."""
         results = []
         for env in self.envs:
             attribute = getattr(env, name)
@@ -147,6 +152,7 @@ class Group:
         return results
 
     def close(self) -> None:
+        """Closes every env of the group."""
         for env in self.envs:
             env.close()
 
@@ -160,6 +166,7 @@ def one_thread_per_worker() -> None:
 
 
 def worker_main(task_id: str, kwargs: dict, indices: list[int], buffers: Buffers, same_step: bool, pipe) -> None:
+    """A worker process: answers the caller's commands on ``pipe`` until told to close or the caller is gone."""
     group = None
     with contextlib.suppress(*LOST):  # the caller is gone: nobody is left to answer
         while True:
