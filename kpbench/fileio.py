@@ -64,28 +64,35 @@ def file_sha256(path: str | os.PathLike, chunk: int = 1 << 20) -> str:
     return digest.hexdigest()
 
 
-def _alive(pid: int) -> bool:
+def process_alive(pid: int) -> bool:
+    """Whether process ``pid`` is running (on this machine, in this PID namespace)."""
     try:
         os.kill(pid, 0)
-    except ProcessLookupError:
+    except (ProcessLookupError, OverflowError):  # overflow: no pid is that large
         return False
     except PermissionError:
         return True
     return True
 
 
+# What atomic_path names a temporary, ``.<final name>.<pid>.<mkstemp's letters>.tmp<suffix>``,
+# and what a writer names after it (collection's shards, ``....tmp.shard0.tmp.h5``).
+_TEMPORARY = re.compile(r"^\..+\.(\d+)\.[a-z0-9_]+\.tmp(\..*)?$")
+
+
 def remove_stale_temporaries(final: str | os.PathLike) -> list[Path]:
-    """Removes the temporaries of ``final`` whose writer is no longer running; returns them."""
-    final = Path(final)
-    pattern = re.compile(re.escape(_prefix(final)) + r"(\d+)\.[^/]*\.tmp" + re.escape(final.suffix) + "$")
+    """Removes the temporaries that ``atomic_path`` writers no longer running left in ``final``'s
+    folder, whatever final name they were for; returns them. A killed writer's temporaries are
+    found by any later writer to that folder, not only by one to the same path."""
+    folder = Path(final).parent
     removed = []
-    if final.parent.is_dir():
-        for candidate in final.parent.iterdir():
-            match = pattern.match(candidate.name)
-            if match and not _alive(int(match[1])):
+    if folder.is_dir():
+        for candidate in folder.iterdir():
+            match = _TEMPORARY.match(candidate.name)
+            if match and candidate.is_file() and not process_alive(int(match[1])):
                 candidate.unlink(missing_ok=True)
                 removed.append(candidate)
-    return removed
+    return sorted(removed)
 
 
 def portable_path(path: str | os.PathLike) -> str:

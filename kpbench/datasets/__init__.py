@@ -14,11 +14,11 @@ from pathlib import Path
 from typing import Any
 
 from kpbench.datasets import catalogue, download, schema
-from kpbench.datasets.collection import Plan, collect
+from kpbench.datasets.collection import Plan, clean_folder, collect
 from kpbench.datasets.reader import KeypointFrames
 from kpbench.datasets.schema import DatasetError
 from kpbench.errors import InvalidArgumentError
-from kpbench.fileio import file_sha256, remove_stale_temporaries
+from kpbench.fileio import file_sha256
 
 # Notices of long operations (a corrupted cache, a local build, stale temporaries) go to stderr
 # through logging, where the CLI shows them and a library user may silence them.
@@ -75,7 +75,7 @@ def get(name: str, generate: bool = False, progress: bool = True, catalogue_path
     ``generate=True``, collected here."""
     entry = catalogue.lookup(name, catalogue.load(catalogue_path))
     final = catalogue.cache_path(name)
-    remove_stale_temporaries(final)
+    clean_folder(final)
     if final.exists():
         if file_sha256(final) == entry.sha256 or _local_build_is_sound(final, entry):
             return final

@@ -7,12 +7,12 @@ temporary file, then merged chunk by chunk without recompressing, checked, and m
 
 from __future__ import annotations
 
-import ctypes
 import dataclasses
 import logging
 import multiprocessing as mp
 import os
-import signal
+import select
+import threading
 import time
 import zlib
 from pathlib import Path
@@ -25,7 +25,7 @@ from kpbench import registry, software
 from kpbench.datasets import schema, sources
 from kpbench.env import make
 from kpbench.errors import InvalidArgumentError
-from kpbench.fileio import atomic_path, remove_stale_temporaries
+from kpbench.fileio import atomic_path, process_alive, remove_stale_temporaries
 from kpbench.version import __version__
 
 TEST_FRACTION = 0.1
@@ -77,13 +77,25 @@ def _split(total: int, parts: int) -> list[int]:
     return [total // parts + (1 if i < total % parts else 0) for i in range(parts)]
 
 
-def _init_worker(counter) -> None:
+def _exit_with(caller: int) -> None:
+    """Ends this process (``os._exit``) the moment process ``caller`` has exited; never returns."""
+    try:
+        watch = os.pidfd_open(caller)  # Linux 5.3+: readable once the process has exited
+    except (AttributeError, OSError):  # elsewhere, or already gone
+        while process_alive(caller):
+            time.sleep(0.5)
+    else:
+        select.select([watch], [], [])
+    os._exit(1)
+
+
+def _init_worker(counter, caller: int) -> None:
     global _progress
     _progress = counter
-    try:  # Linux: die with the forkserver (which dies with the caller), even after a SIGKILL
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
+    # A worker's parent is the forkserver, which lives as long as any worker holds its "alive"
+    # pipe, as every worker does: PR_SET_PDEATHSIG would never fire, and a SIGKILLed collection
+    # would leave its workers writing shards until they were done. So watch the caller itself.
+    threading.Thread(target=_exit_with, args=(caller,), daemon=True, name="exit-with-caller").start()
 
 
 def _dims(env, task_id: str) -> schema.Dims:
@@ -235,6 +247,13 @@ def _verifier(expected_state_sha256: str | None):
     return verify
 
 
+def clean_folder(out: str | os.PathLike) -> None:
+    """Removes the temporaries that killed kpbench processes left in ``out``'s folder (for any
+    file), with a notice for each; returns nothing."""
+    for stale in remove_stale_temporaries(out):
+        LOG.warning("removed %s, left by a kpbench process that was killed", stale)
+
+
 def collect(
     plan: Plan,
     out: str | os.PathLike,
@@ -248,8 +267,7 @@ def collect(
     out = Path(out)
     for spec in plan.sources:
         sources.parse(spec, plan.noise).check()
-    for stale in remove_stale_temporaries(out):
-        LOG.warning("removed %s, left by an interrupted collection", stale)
+    clean_folder(out)
     jobs = plan.shard_jobs()
     processes = max(1, min(len(jobs), processes or os.cpu_count() or 1))
     with atomic_path(out, verify=_verifier(expected_state_sha256)) as temporary:
@@ -260,7 +278,7 @@ def collect(
             total=plan.frames, desc=f"collect {registry.spec(plan.task_id).id}", unit="frame", disable=not progress
         )
         try:
-            with context.Pool(processes, initializer=_init_worker, initargs=(counter,)) as pool:
+            with context.Pool(processes, initializer=_init_worker, initargs=(counter, os.getpid())) as pool:
                 pending = [
                     pool.apply_async(_collect_shard, (plan, i, job, p))
                     for i, (job, p) in enumerate(zip(jobs, shard_paths))

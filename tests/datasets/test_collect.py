@@ -2,6 +2,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -71,40 +72,63 @@ def test_bad_plans_are_refused_before_any_work():
         datasets.Plan("walker-joints", 10, ("policy:model.onnx@loud",), seed=0)
 
 
-def test_sigkill_leaves_no_file_and_the_next_run_cleans_up(tmp_path):
+def _descendants(pid: int) -> list[int]:
+    """The processes below ``pid`` (children, grandchildren...), read from /proc."""
+    children: dict[int, list[int]] = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            parent = int(stat.read_text().rsplit(")", 1)[1].split()[1])
+        except (OSError, IndexError, ValueError):
+            continue
+        children.setdefault(parent, []).append(int(stat.parent.name))
+    found, pending = [], [pid]
+    while pending:
+        for child in children.get(pending.pop(), []):
+            found.append(child)
+            pending.append(child)
+    return found
+
+
+def _running(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"  # a zombie has ended
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads processes from /proc")
+def test_sigkill_ends_the_workers_and_a_later_collection_to_another_path_cleans_up(tmp_path):
+    """The workers outlived a SIGKILLed collection by 15-20 s, writing shards (their parent, the
+    forkserver, outlives the caller while they run), and only a collection to the same path
+    removed what they left."""
     out = tmp_path / "killed.h5"
-    command = [
-        sys.executable,
-        "-m",
-        "kpbench.cli",
-        "data",
-        "collect",
-        "cheetah-joints",
-        "--frames",
-        "20000",
-        "--source",
-        "random",
-        "--seed",
-        "0",
-        "--out",
-        str(out),
-    ]
-    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    command = [sys.executable, "-m", "kpbench.cli", "data", "collect", "cheetah-joints", "--source", "random"]
+    process = subprocess.Popen(
+        [*command, "--frames", "20000", "--out", str(out)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
     deadline = time.time() + 60
     while not any(p.name.endswith(".shard0.tmp.h5") for p in tmp_path.iterdir()) and time.time() < deadline:
         time.sleep(0.2)
     time.sleep(1.0)
+    started = _descendants(process.pid)  # the workers, the forkserver, the resource tracker
+    assert len(started) >= 3
     process.send_signal(signal.SIGKILL)
     process.wait()
-    time.sleep(0.5)
+    deadline = time.time() + 5
+    while any(_running(pid) for pid in started) and time.time() < deadline:
+        time.sleep(0.1)
+    assert not [pid for pid in started if _running(pid)]
     assert not out.exists()
     leftovers = [p for p in tmp_path.iterdir() if p.name.startswith(".killed.h5.")]
     assert leftovers  # only temporaries, named after the final file and the dead writer's pid
-    result = subprocess.run([*command[:7], "200", *command[8:]], capture_output=True, text=True, timeout=300)
+    other = tmp_path / "other.h5"
+    result = subprocess.run(
+        [*command, "--frames", "200", "--out", str(other)], capture_output=True, text=True, timeout=300
+    )
     assert result.returncode == 0, result.stderr
-    assert "left by an interrupted collection" in result.stderr
-    assert datasets.verify(out)["frames"] == 200
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["killed.h5"]
+    assert result.stderr.count("left by a kpbench process that was killed") == len(leftovers)
+    assert datasets.verify(other)["frames"] == 200
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["other.h5"]
 
 
 def _linear_onnx_policy(path, obs_dim=17, act_dim=6):
