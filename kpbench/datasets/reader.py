@@ -36,7 +36,7 @@ class KeypointFrames:
         if split not in (*schema.SPLITS, "all"):
             raise InvalidArgumentError(f"split {split!r} is not one of {[*schema.SPLITS, 'all']}")
         self.split = split
-        with schema.open_checked(self.path) as file:
+        with schema.open_checked(self.path) as file, schema.reading(self.path):
             self._info = schema.read_attributes(file)
             rows = np.arange(file["split"].shape[0])
             if split != "all":

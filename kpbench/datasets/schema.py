@@ -11,11 +11,14 @@ gives the same bytes.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import json
+import math
+import operator
 import types
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +29,10 @@ from kpbench.errors import KpbenchError
 
 SCHEMA_VERSION = 1
 SPLITS = {"train": 0, "test": 1}
+# Deflate expands a stream at most about 1032-fold: a compressed field that declares more than
+# that many times the file's size cannot be in the file.
+DEFLATE_MAX_RATIO = 1032
+FIX = "download or collect it again"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -264,6 +271,24 @@ def read_attributes(file: h5py.File) -> dict[str, Any]:
     return info
 
 
+def _reason(error: Exception) -> str:
+    """h5py's own reason, ``bad object header version number``, without its call chain."""
+    text = str(error)
+    return text.split("(", 1)[-1].rstrip(")") if "(" in text else text
+
+
+@contextlib.contextmanager
+def reading(path: str | Path) -> Iterator[None]:
+    """A block in which the errors h5py raises on a damaged file (OSError, KeyError, ValueError,
+    ...) become one DatasetError that names ``path``; yields nothing."""
+    try:
+        yield
+    except DatasetError:
+        raise
+    except (OSError, KeyError, ValueError, TypeError, IndexError, RuntimeError) as error:
+        raise DatasetError(f"{path}: damaged HDF5 structure ({_reason(error)}); {FIX}") from None
+
+
 def open_checked(path: str | Path) -> h5py.File:
     """Opens a dataset for reading and checks its schema; returns the open file. Every failure is
     one DatasetError line that names the file and the problem."""
@@ -273,34 +298,91 @@ def open_checked(path: str | Path) -> h5py.File:
     try:
         file = h5py.File(path, "r")
     except OSError as error:
-        reason = str(error).split("(", 1)[-1].rstrip(")") if "(" in str(error) else str(error)
-        raise DatasetError(
-            f"{path}: not a complete HDF5 file ({reason}); delete it and download or collect it again"
-        ) from None
+        raise DatasetError(f"{path}: not a complete HDF5 file ({_reason(error)}); delete it and {FIX}") from None
     try:
-        check(file, path)
+        with reading(path):
+            check(file, path)
     except DatasetError:
         file.close()
         raise
     return file
 
 
+def _integer(file: h5py.File, name: str, path: str | Path) -> int:
+    """Attribute ``name`` of ``file`` as an int; DatasetError where it is not one."""
+    value = file.attrs[name]
+    try:
+        return operator.index(value)
+    except TypeError:
+        raise DatasetError(f"{path}: attribute {name} is {str(value)[:40]!r}, not an integer; {FIX}") from None
+
+
+def _check_attributes(file: h5py.File, path: str | Path) -> None:
+    """DatasetError where a required attribute is missing or not of its kind; an unreadable one
+    raises h5py's error (``reading`` names the file)."""
+    missing = [name for name in ATTRIBUTES if name not in file.attrs]
+    if missing:
+        raise DatasetError(f"{path}: incomplete dataset, missing attributes {missing}; {FIX}")
+    _integer(file, "frames", path)
+    for name, value in file.attrs.items():  # reads every one: a damaged heap fails here, not later
+        try:
+            if name in JSON_ATTRIBUTES:
+                json.loads(value)
+        except (TypeError, ValueError):
+            raise DatasetError(f"{path}: attribute {name} is not a JSON string; {FIX}") from None
+    if not isinstance(file.attrs["state_sha256"], str):
+        raise DatasetError(f"{path}: attribute state_sha256 is not a string; {FIX}")
+
+
+def _check_fields(file: h5py.File, path: str | Path) -> None:
+    """DatasetError where a field is missing or is something else than a dataset of the file."""
+    missing = [name for name in FIELDS if name not in file]
+    if missing:
+        raise DatasetError(f"{path}: incomplete dataset, missing fields {missing}; {FIX}")
+    for name in FIELDS:
+        link = file.get(name, getlink=True)
+        kind = type(link).__name__ if not isinstance(link, h5py.HardLink) else type(file[name]).__name__.lower()
+        if kind != "dataset":
+            raise DatasetError(f"{path}: field {name} is a {kind}, not a dataset stored in the file; {FIX}")
+
+
+def _check_storage(file: h5py.File, path: str | Path) -> None:
+    """DatasetError where a field declares more data than the file holds: a small file that
+    declares 10^8 frames must fail here, before anything allocates gigabytes for it."""
+    size = file.id.get_filesize()
+    for name in FIELDS:
+        dataset = file[name]
+        layout = dataset.id.get_create_plist().get_layout()
+        if layout == h5py.h5d.CHUNKED:
+            chunks = math.prod(-(-n // c) for n, c in zip(dataset.shape, dataset.chunks))
+            held = dataset.id.get_num_chunks() == chunks and dataset.nbytes <= DEFLATE_MAX_RATIO * size
+        elif layout == h5py.h5d.CONTIGUOUS:
+            offset = dataset.id.get_offset()  # None where nothing was written, or elsewhere
+            held = dataset.nbytes == 0 or (offset is not None and offset + dataset.nbytes <= size)
+        else:
+            held = layout == h5py.h5d.COMPACT  # in the object header itself; virtual: other files
+        if not held:
+            raise DatasetError(
+                f"{path}: field {name} declares {dataset.shape[0]} frames ({dataset.nbytes:,} bytes) that this "
+                f"{size:,}-byte file does not hold: it is truncated or corrupted; {FIX}"
+            )
+
+
 def check(file: h5py.File, path: str | Path) -> None:
     """Checks that ``file`` holds this schema: its version, every required attribute, and every
-    field of ``FIELDS`` with its dtype, ``frames`` rows and shapes of one set of sizes. Returns
-    nothing; raises DatasetError on the first problem."""
-    version = file.attrs.get("schema_version")
-    if version is None:
+    field of ``FIELDS`` as a dataset with its dtype, ``frames`` rows, shapes of one set of sizes
+    and the data it declares within the file. Reads metadata only. Returns nothing; raises
+    DatasetError on the first problem."""
+    if "schema_version" not in file.attrs:
         raise DatasetError(f"{path}: not a kpbench dataset (no schema_version attribute)")
-    if int(version) != SCHEMA_VERSION:
+    version = _integer(file, "schema_version", path)
+    if version != SCHEMA_VERSION:
         raise DatasetError(
-            f"{path}: schema version {int(version)}, but this kpbench reads version {SCHEMA_VERSION}; "
+            f"{path}: schema version {version}, but this kpbench reads version {SCHEMA_VERSION}; "
             "collect or download it again with this version"
         )
-    missing = [name for name in ATTRIBUTES if name not in file.attrs]
-    missing += [name for name in FIELDS if name not in file]
-    if missing:
-        raise DatasetError(f"{path}: incomplete dataset, missing {missing}")
+    _check_attributes(file, path)
+    _check_fields(file, path)
     frames = int(file.attrs["frames"])
     wrong = [name for name in FIELDS if file[name].shape[:1] != (frames,)]
     if wrong:
@@ -309,15 +391,14 @@ def check(file: h5py.File, path: str | Path) -> None:
     if wrong:
         raise DatasetError(f"{path}: fields {wrong} are not of the schema's dtypes")
     file_dims(file, path)
+    _check_storage(file, path)
 
 
 def verify_state(file: h5py.File, path: str | Path) -> None:
     """Recomputes the state digest: catches corruption outside the frames (the frames' own
-    deflate streams carry checksums that every read verifies). Returns nothing; raises
-    DatasetError on a mismatch."""
-    try:
+    deflate streams carry checksums, which ``chunks.verify_frames`` checks). Returns nothing;
+    raises DatasetError on a mismatch."""
+    with reading(path):
         arrays = {name: file[name][()] for name in STATE_FIELDS}
-    except OSError as error:
-        raise DatasetError(f"{path}: unreadable data ({error})") from None
     if state_digest(arrays) != file.attrs["state_sha256"]:
         raise DatasetError(f"{path}: state digest mismatch: the file is corrupted; collect or download it again")

@@ -1,3 +1,5 @@
+import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -211,3 +213,85 @@ def test_fields_of_disagreeing_sizes_or_other_dtypes_are_refused(tmp_path):
         file["qvel"] = np.zeros((6, 4), np.float32)
     with pytest.raises(DatasetError, match=r"fields \['qvel'\] are not of the schema's dtypes"):
         datasets.load(path, kind="numpy")
+
+
+def _declaring(path: Path, frames: int) -> None:
+    """A file with every field and attribute of the schema, declaring ``frames`` frames, holding none."""
+    attributes = {name: "x" for name in schema.ATTRIBUTES}
+    attributes.update({name: {} for name in schema.JSON_ATTRIBUTES})
+    attributes.update(schema_version=schema.SCHEMA_VERSION, frames=frames, state_sha256="0" * 64)
+    with schema.create(path, frames, OTHER_SIZE) as file:
+        schema.write_attributes(file, attributes)
+
+
+def test_a_small_file_declaring_huge_sizes_is_refused_before_any_allocation(tmp_path):
+    """11 KB declaring 2x10^8 frames: verify allocated 11.9 GiB for it (here capped at 3 GiB of
+    address space, where the old code failed with MemoryError)."""
+    path = tmp_path / "huge.h5"
+    _declaring(path, 200_000_000)
+    assert path.stat().st_size < 20_000
+    capped = (
+        "import resource, sys; resource.setrlimit(resource.RLIMIT_AS, (3 << 30, 3 << 30)); "
+        "from kpbench import cli; sys.exit(cli.main(sys.argv[1:]))"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", capped, "data", "verify", str(path)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1, result.stderr[-2000:]
+    assert f"{path}: field frames declares 200000000 frames" in result.stderr and "does not hold" in result.stderr
+
+
+@pytest.mark.parametrize(
+    "damage, message",
+    [
+        (lambda f: (f.__delitem__("qpos"), f.create_group("qpos")), "field qpos is a group, not a dataset"),
+        (lambda f: (f.__delitem__("qvel"), f.__setitem__("qvel", h5py.SoftLink("/qpos"))), "field qvel is a SoftLink"),
+        (lambda f: f.attrs.__setitem__("schema_version", "one"), "attribute schema_version is 'one', not an integer"),
+        (lambda f: f.attrs.__setitem__("frames", "six"), "attribute frames is 'six', not an integer"),
+        (lambda f: f.attrs.__setitem__("plan", "{not json"), "attribute plan is not a JSON string"),
+        (lambda f: f.attrs.__setitem__("state_sha256", np.arange(2)), "attribute state_sha256 is not a string"),
+        (lambda f: (f.__delitem__("rewards"), f.create_dataset("rewards", (6,), "float32")), "field rewards declares"),
+    ],
+)
+def test_a_malformed_file_is_one_dataset_error_that_names_it(tmp_path, damage, message):
+    path = tmp_path / "malformed.h5"
+    _write_synthetic(path, OTHER_SIZE)
+    with h5py.File(path, "a") as file:
+        damage(file)
+    for check in (lambda: datasets.verify(path), lambda: datasets.load(path, kind="numpy")):
+        with pytest.raises(DatasetError, match=re.escape(message)) as caught:
+            check()
+        assert str(caught.value).startswith(f"{path}: ") and "\n" not in str(caught.value)
+
+
+def test_a_flipped_byte_of_a_file_s_metadata_is_a_dataset_error_or_changes_nothing(tmp_path):
+    """h5py raised OSError, KeyError, RuntimeError or AttributeError from deep in its metadata,
+    naming no file: each of 300 flips outside the frames now gives one DatasetError naming the
+    file, or a file that still verifies and reads the same."""
+    original = tmp_path / "original.h5"
+    arrays = _write_synthetic(original, OTHER_SIZE)
+    data = original.read_bytes()
+    metadata = np.ones(len(data), bool)
+    with h5py.File(original, "r") as file:
+        chunks = []
+        file["frames"].id.chunk_iter(chunks.append)
+    for chunk in chunks:
+        metadata[chunk.byte_offset : chunk.byte_offset + chunk.size] = False
+    no_catalogue = tmp_path / "catalogue.json"
+    no_catalogue.write_text(json.dumps({"datasets": []}))
+    path = tmp_path / "flipped.h5"
+    positions = np.flatnonzero(metadata)
+    for position in positions[:: len(positions) // 300]:
+        flipped = bytearray(data)
+        flipped[position] ^= 0x10
+        path.write_bytes(flipped)
+        try:
+            datasets.verify(path, catalogue_path=str(no_catalogue))
+            frames = datasets.load(path, split="all", kind="numpy").batch(np.arange(6))["frame"]
+        except DatasetError as error:
+            assert str(error).startswith(f"{path}: ") and "\n" not in str(error), position
+        else:
+            np.testing.assert_array_equal(frames, arrays["frames"])
