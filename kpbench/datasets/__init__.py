@@ -13,7 +13,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from kpbench.datasets import catalogue, download, schema
+from kpbench.datasets import catalogue, chunks, download, schema
 from kpbench.datasets.collection import Plan, clean_folder, collect
 from kpbench.datasets.reader import KeypointFrames
 from kpbench.datasets.schema import DatasetError
@@ -96,12 +96,14 @@ def get(name: str, generate: bool = False, progress: bool = True, catalogue_path
 
 
 def verify(path: str | os.PathLike, catalogue_path: str | None = None) -> dict[str, Any]:
-    """Checks a file's schema and contents and, for a catalogue dataset, its sha256. Returns a
-    report; raises DatasetError on the first problem."""
+    """Checks a file's schema, its state digest, every frame's deflate checksum and, for a
+    catalogue dataset (a file named after one), its sha256. Returns a report; raises
+    DatasetError on the first problem."""
     path = Path(path)
     with schema.open_checked(path) as file:
         schema.verify_state(file, path)
         info = schema.read_attributes(file)
+    chunks.verify_frames(path)
     report = {
         "file": str(path),
         "sha256": file_sha256(path),

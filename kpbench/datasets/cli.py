@@ -12,13 +12,14 @@ CATALOGUE_HELP = "catalogue JSON to use instead of kpbench's own"
 
 def _collect(args: argparse.Namespace) -> None:
     from kpbench import datasets
+    from kpbench.fileio import file_sha256
 
     plan = datasets.Plan(
         args.id, args.frames, tuple(args.source), args.seed, args.episode_steps, args.shards, args.noise
     )
-    path = datasets.collect(plan, args.out, processes=args.processes)
-    report = datasets.verify(path)
-    print(f"wrote {path} ({report['frames']} frames, {path.stat().st_size / 1e6:.1f} MB, sha256 {report['sha256']})")
+    path = datasets.collect(plan, args.out, processes=args.processes)  # verified in full before it appears
+    sha256 = file_sha256(path)
+    print(f"wrote {path} ({plan.frames} frames, {path.stat().st_size / 1e6:.1f} MB, sha256 {sha256})")
 
 
 def _list(args: argparse.Namespace) -> None:
@@ -106,7 +107,7 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "verify",
         help="check a file's schema and checksums",
-        description="Check schema, contents and, for a catalogue dataset, sha256.",
+        description="Check schema, state digest, every frame's deflate checksum and, for a catalogue dataset, sha256.",
     )
     p.add_argument("file")
     p.add_argument("--catalogue", help=CATALOGUE_HELP)

@@ -22,7 +22,7 @@ import numpy as np
 from tqdm import tqdm
 
 from kpbench import registry, software
-from kpbench.datasets import schema, sources
+from kpbench.datasets import chunks, schema, sources
 from kpbench.env import make
 from kpbench.errors import InvalidArgumentError
 from kpbench.fileio import atomic_path, process_alive, remove_stale_temporaries
@@ -243,6 +243,7 @@ def _verifier(expected_state_sha256: str | None):
                     f"(state_sha256 {file.attrs['state_sha256'][:12]}… vs {expected_state_sha256[:12]}…): "
                     "another kpbench, dm_control or MuJoCo version?"
                 )
+        chunks.verify_frames(path)  # about 5% of the collection's time
 
     return verify
 

@@ -2,13 +2,14 @@
 
 Everything but the frames is small and read once. Frames are read lazily: the file offset of
 every frame's compressed chunk is indexed once, then each frame is one ``pread`` and one
-``zlib.decompress`` (h5py's fancy indexing reads about 150 frames/s here, its direct chunk reads
+inflate (h5py's fancy indexing reads about 150 frames/s here, its direct chunk reads
 about 4,500; this about 10,000). The file descriptor is opened per process, so DataLoader workers
 are safe.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import zlib
 from pathlib import Path
@@ -16,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from kpbench.datasets import schema
+from kpbench.datasets import chunks, schema
 from kpbench.datasets.schema import DatasetError
 from kpbench.errors import InvalidArgumentError
 
@@ -43,20 +44,9 @@ class KeypointFrames:
                 rows = rows[file["split"][()] == schema.SPLITS[split]]
             self.rows = rows
             self._columns = {name: file[name][()][rows] for name in ITEM_FIELDS}
-            frames = file["frames"]
-            self._frame_shape = frames.shape[1:]  # the file's own frame size
-            if frames.compression != "gzip" or frames.chunks != (1, *self._frame_shape):
-                raise DatasetError(f"{self.path}: frames are not stored one deflated frame per chunk")
-            self._offsets = np.zeros(frames.shape[0], np.int64)
-            self._sizes = np.zeros(frames.shape[0], np.int64)
-
-            def index(chunk) -> None:
-                self._offsets[chunk.chunk_offset[0]] = chunk.byte_offset
-                self._sizes[chunk.chunk_offset[0]] = chunk.size
-
-            frames.id.chunk_iter(index)
-        if (self._sizes[self.rows] == 0).any():
-            raise DatasetError(f"{self.path}: some frames were never written; collect or download it again")
+            self._frame_shape = file["frames"].shape[1:]  # the file's own frame size
+            self._frame_bytes = math.prod(self._frame_shape)
+            self._offsets, self._sizes = chunks.frame_index(file["frames"], self.path)
 
     def info(self) -> dict[str, Any]:
         """The file's attributes: task, background, render settings, sources, seed, command..."""
@@ -76,12 +66,10 @@ class KeypointFrames:
         row = int(self.rows[index])
         try:
             chunk = os.pread(self._descriptor(), int(self._sizes[row]), int(self._offsets[row]))
-            pixels = bytearray(zlib.decompress(chunk))  # writable, as torch wants its tensors
+            pixels = bytearray(chunks.inflate(chunk, self._frame_bytes))  # writable, for torch
             return np.frombuffer(pixels, dtype=np.uint8).reshape(self._frame_shape)
         except (zlib.error, OSError, ValueError) as error:
-            raise DatasetError(
-                f"{self.path}: frame {row} is corrupted ({error}); collect or download it again"
-            ) from None
+            raise DatasetError(f"{self.path}: frame {row} is corrupted ({error}); {schema.FIX}") from None
 
     def __getitem__(self, index: int) -> dict[str, np.ndarray]:
         if not -len(self) <= index < len(self):

@@ -1,13 +1,43 @@
-"""A real HTTP server on 127.0.0.1, and a private cache for every test."""
+"""A real HTTP server on 127.0.0.1, a private cache for every test, and a way to damage a frame."""
 
 from __future__ import annotations
 
 import http.server
 import threading
+import zlib
+from pathlib import Path
 
+import h5py
 import pytest
 
 from kpbench.datasets import download
+
+
+def _corrupt_frame(path: Path, row: int) -> None:
+    """Flips a byte inside frame ``row``'s compressed chunk, one that changes what it inflates
+    to (some bits of a deflate stream, such as unused code lengths, change nothing)."""
+    with h5py.File(path, "r") as file:
+        info = file["frames"].id.get_chunk_info_by_coord((row, *(0,) * (file["frames"].ndim - 1)))
+    with open(path, "r+b") as handle:
+        handle.seek(info.byte_offset)
+        chunk = bytearray(handle.read(info.size))
+        original = zlib.decompress(bytes(chunk))
+        for position in range(info.size // 2, info.size):
+            chunk[position] ^= 0xFF
+            try:
+                if zlib.decompress(bytes(chunk)) != original:
+                    break
+            except zlib.error:
+                break
+            chunk[position] ^= 0xFF
+        handle.seek(info.byte_offset + position)
+        handle.write(bytes([chunk[position]]))
+
+
+@pytest.fixture
+def corrupt_frame():
+    """``corrupt_frame(path, row)`` damages frame ``row`` of the file at ``path``."""
+    return _corrupt_frame
 
 
 class _Handler(http.server.BaseHTTPRequestHandler):

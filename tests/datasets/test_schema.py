@@ -1,5 +1,6 @@
 import json
 import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -8,7 +9,7 @@ import h5py
 import numpy as np
 import pytest
 
-from kpbench import datasets, software
+from kpbench import cli, datasets, software
 from kpbench.datasets import DatasetError, schema
 
 
@@ -213,6 +214,24 @@ def test_fields_of_disagreeing_sizes_or_other_dtypes_are_refused(tmp_path):
         file["qvel"] = np.zeros((6, 4), np.float32)
     with pytest.raises(DatasetError, match=r"fields \['qvel'\] are not of the schema's dtypes"):
         datasets.load(path, kind="numpy")
+
+
+def test_verify_inflates_every_frame_to_the_last(small_dataset, tmp_path, capsys, corrupt_frame):
+    """A damaged frame fails ``kpbench data verify`` (it passed, as "a local build", when only
+    reads checked the frames), naming the file and the first damaged frame."""
+    copy = tmp_path / "small-v0.h5"
+    shutil.copyfile(small_dataset, copy)
+    entry = datasets.publish(small_dataset)
+    entry["name"] = "small-v0"
+    catalogue_file = tmp_path / "catalogue.json"
+    catalogue_file.write_text(json.dumps({"datasets": [entry]}))
+    last = entry["frames"] - 1
+    corrupt_frame(copy, last)
+    corrupt_frame(copy, last - 1)
+    assert cli.main(["data", "verify", str(copy), "--catalogue", str(catalogue_file)]) == 2
+    error = capsys.readouterr().err
+    assert f"{copy}: frame {last - 1} is corrupted" in error and "and 1 more" in error
+    assert len(error.strip().splitlines()) == 1
 
 
 def _declaring(path: Path, frames: int) -> None:
