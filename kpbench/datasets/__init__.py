@@ -59,32 +59,41 @@ def load(name_or_path: str | os.PathLike, split: str = "train", kind: str = "tor
     return KeypointDataset(frames)
 
 
-def _local_build_is_sound(path: Path, entry: catalogue.Entry) -> bool:
-    """A file regenerated on this machine: frames from this GL driver, everything else exact."""
+def _reuse(final: Path, entry: catalogue.Entry) -> bool:
+    """Whether the cached ``final`` is ``entry``'s file: the same sha256, or a local build (frames
+    from this machine's GL) whose state and every frame check out. Verified once, then trusted
+    until the file changes (``catalogue.is_verified``); one that fails is removed, with a notice."""
+    if not final.exists():
+        return False
+    if catalogue.is_verified(final, entry):
+        return True
     try:
-        with schema.open_checked(path) as file:
-            schema.verify_state(file, path)
-            return file.attrs["state_sha256"] == entry.state_sha256
-    except DatasetError:
+        sha256 = file_sha256(final)
+        if sha256 != entry.sha256:
+            _verify(final, entry, sha256)
+        catalogue.mark_verified(final, entry)
+        return True
+    except DatasetError as problem:
+        LOG.warning("%s; fetching it again", str(problem).removesuffix(f"; {schema.FIX}"))
+        catalogue.forget_verified(final)
+        final.unlink()
         return False
 
 
 def get(name: str, generate: bool = False, progress: bool = True, catalogue_path: str | None = None) -> Path:
     """The verified cache path of catalogue dataset ``name``: reused if it checks out, else
     downloaded (``$KPBENCH_DATA_URL`` first, then the catalogue's URLs), else, with
-    ``generate=True``, collected here."""
+    ``generate=True``, collected here. A cached file is verified in full the first time it is
+    returned and whenever it has changed since; the next ``get`` of the unchanged file is instant."""
     entry = catalogue.lookup(name, catalogue.load(catalogue_path))
     final = catalogue.cache_path(name)
     clean_folder(final)
-    if final.exists():
-        if file_sha256(final) == entry.sha256 or _local_build_is_sound(final, entry):
-            return final
-        LOG.warning("%s: corrupted (checksum and contents do not match the catalogue); fetching it again", final)
-        final.unlink()
+    if _reuse(final, entry):
+        return final
     mirror = os.environ.get("KPBENCH_DATA_URL")
     urls = ([f"{mirror.rstrip('/')}/{name}.h5"] if mirror else []) + list(entry.urls)
     try:
-        return download.fetch(urls, final, entry.sha256, entry.size, progress=progress)
+        path = download.fetch(urls, final, entry.sha256, entry.size, progress=progress)
     except DatasetError as error:
         if not generate:
             raise DatasetError(
@@ -92,7 +101,33 @@ def get(name: str, generate: bool = False, progress: bool = True, catalogue_path
                 f"(runs `{entry.collect_command}`)"
             ) from None
         LOG.warning("%s; generating it locally", error)
-    return collect(entry.plan, final, progress=progress, expected_state_sha256=entry.state_sha256)
+        path = collect(entry.plan, final, progress=progress, expected_state_sha256=entry.state_sha256)
+    catalogue.mark_verified(path, entry)
+    return path
+
+
+def _verify(path: Path, entry: catalogue.Entry | None, sha256: str | None = None) -> dict[str, Any]:
+    """``verify``'s report on ``path``, checked against ``entry`` where one is given (``sha256``:
+    the file's, where already known)."""
+    with schema.open_checked(path) as file:
+        schema.verify_state(file, path)
+        info = schema.read_attributes(file)
+    chunks.verify_frames(path)
+    report = {
+        "file": str(path),
+        "sha256": sha256 or file_sha256(path),
+        "frames": info["frames"],
+        "schema_version": info["schema_version"],
+        "state_sha256": info["state_sha256"],
+    }
+    if entry is not None:
+        if report["sha256"] == entry.sha256:
+            report["catalogue"] = "sha256 matches the catalogue"
+        elif info["state_sha256"] == entry.state_sha256:
+            report["catalogue"] = "a local build: frames from this machine's GL, everything else matches"
+        else:
+            raise DatasetError(f"{path}: sha256 and contents differ from catalogue entry {entry.name!r}")
+    return report
 
 
 def verify(path: str | os.PathLike, catalogue_path: str | None = None) -> dict[str, Any]:
@@ -100,27 +135,7 @@ def verify(path: str | os.PathLike, catalogue_path: str | None = None) -> dict[s
     catalogue dataset (a file named after one), its sha256. Returns a report; raises
     DatasetError on the first problem."""
     path = Path(path)
-    with schema.open_checked(path) as file:
-        schema.verify_state(file, path)
-        info = schema.read_attributes(file)
-    chunks.verify_frames(path)
-    report = {
-        "file": str(path),
-        "sha256": file_sha256(path),
-        "frames": info["frames"],
-        "schema_version": info["schema_version"],
-        "state_sha256": info["state_sha256"],
-    }
-    entries = catalogue.load(catalogue_path)
-    if path.stem in entries:
-        entry = entries[path.stem]
-        if report["sha256"] == entry.sha256:
-            report["catalogue"] = "sha256 matches the catalogue"
-        elif info["state_sha256"] == entry.state_sha256:
-            report["catalogue"] = "a local build: frames from this machine's GL, everything else matches"
-        else:
-            raise DatasetError(f"{path}: sha256 and contents differ from catalogue entry {path.stem!r}")
-    return report
+    return _verify(path, catalogue.load(catalogue_path).get(path.stem))
 
 
 def publish(path: str | os.PathLike, urls: tuple[str, ...] = ()) -> dict[str, Any]:

@@ -16,6 +16,7 @@ from pathlib import Path
 
 from kpbench.datasets.collection import Plan
 from kpbench.datasets.schema import DatasetError
+from kpbench.fileio import write_json_atomic
 
 CATALOGUE = Path(__file__).with_name("catalogue.json")
 _SHA256 = re.compile(r"^[0-9a-f]{64}$")
@@ -46,6 +47,42 @@ def cache_dir() -> Path:
 def cache_path(name: str) -> Path:
     """Where the cache keeps dataset ``name``."""
     return cache_dir() / f"{name}.h5"
+
+
+def _marker(path: Path) -> Path:
+    return path.with_name(f".{path.name}.verified")
+
+
+def _stamp(path: Path, entry: Entry) -> dict[str, int | str]:
+    """What a verification of ``path`` against ``entry`` holds for: the file as it was (any write,
+    rename or copy changes its ctime or inode) and the digests it matched."""
+    status = path.stat()
+    return {
+        "size": status.st_size,
+        "mtime_ns": status.st_mtime_ns,
+        "ctime_ns": status.st_ctime_ns,
+        "inode": status.st_ino,
+        "sha256": entry.sha256,
+        "state_sha256": entry.state_sha256,
+    }
+
+
+def is_verified(path: Path, entry: Entry) -> bool:
+    """Whether ``path`` was verified against ``entry`` (``mark_verified``) and has not changed since."""
+    try:
+        return json.loads(_marker(path).read_text()) == _stamp(path, entry)
+    except (OSError, ValueError):
+        return False
+
+
+def mark_verified(path: Path, entry: Entry) -> None:
+    """Records beside ``path`` that it matches ``entry`` as it is now; returns nothing."""
+    write_json_atomic(_marker(path), _stamp(path, entry))
+
+
+def forget_verified(path: Path) -> None:
+    """Removes ``path``'s verification record, if any; returns nothing."""
+    _marker(path).unlink(missing_ok=True)
 
 
 def _field(raw: dict, key: str, kind: type, where: str):

@@ -1,4 +1,5 @@
 import json
+import logging
 import shutil
 
 import pytest
@@ -98,3 +99,35 @@ def test_a_corrupted_cache_file_is_fetched_again(small_dataset, http_server, tmp
     final.parent.mkdir(parents=True)
     final.write_bytes(small_dataset.read_bytes()[: entry["size"] // 3])  # what D4RL would reuse
     assert file_sha256(datasets.get("small-v0", catalogue_path=path, progress=False)) == entry["sha256"]
+
+
+def _cache_a_local_build(small_dataset, tmp_path):
+    """``small_dataset`` in the cache as a local build: the catalogue's sha256 is another
+    machine's (another GL driver's frames), its state digest the file's."""
+    path, entry = _catalogue(tmp_path, small_dataset, [], sha256="0" * 64)
+    cached = catalogue.cache_path("small-v0")
+    cached.parent.mkdir(parents=True)
+    shutil.copyfile(small_dataset, cached)
+    return path, entry, cached
+
+
+def test_get_checks_a_cached_local_build_to_the_last_frame(small_dataset, tmp_path, caplog, corrupt_frame):
+    """A local build with a damaged frame was returned by get as sound."""
+    path, entry, cached = _cache_a_local_build(small_dataset, tmp_path)
+    corrupt_frame(cached, entry["frames"] - 1)
+    with caplog.at_level(logging.WARNING), pytest.raises(DatasetError, match="could not download"):
+        datasets.get("small-v0", catalogue_path=path, progress=False)  # no URL to fetch it again from
+    assert f"frame {entry['frames'] - 1} is corrupted" in caplog.text and not cached.exists()
+
+
+def test_get_trusts_a_verified_cached_file_until_it_changes(small_dataset, tmp_path, monkeypatch, corrupt_frame):
+    """get hashed the whole cached file each time; now once, and again only once it changed."""
+    path, _, cached = _cache_a_local_build(small_dataset, tmp_path)
+    hashed = []
+    monkeypatch.setattr(datasets, "file_sha256", lambda p, sha256=datasets.file_sha256: hashed.append(p) or sha256(p))
+    for _ in range(3):
+        assert datasets.get("small-v0", catalogue_path=path, progress=False) == cached
+    assert hashed == [cached]
+    corrupt_frame(cached, 0)
+    with pytest.raises(DatasetError, match="could not download"):
+        datasets.get("small-v0", catalogue_path=path, progress=False)
