@@ -95,12 +95,14 @@ def get(name: str, generate: bool = False, progress: bool = True, catalogue_path
     try:
         path = download.fetch(urls, final, entry.sha256, entry.size, progress=progress)
     except DatasetError as error:
+        bad_mirror = mirror and not download.supported(mirror)
+        hint = " (set KPBENCH_DATA_URL to a mirror's URL, or unset it)" if bad_mirror else ""
         if not generate:
             raise DatasetError(
-                f"{error}; regenerate it locally with: kpbench data get {name} --generate "
+                f"{error}{hint}; regenerate it locally with: kpbench data get {name} --generate "
                 f"(runs `{entry.collect_command}`)"
             ) from None
-        LOG.warning("%s; generating it locally", error)
+        LOG.warning("%s%s; generating it locally", error, hint)
         path = collect(entry.plan, final, progress=progress, expected_state_sha256=entry.state_sha256)
     catalogue.mark_verified(path, entry)
     return path

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import http.server
 import threading
+import time
 import zlib
 from pathlib import Path
 
@@ -41,7 +42,9 @@ def corrupt_frame():
 
 
 class _Handler(http.server.BaseHTTPRequestHandler):
-    """Serves the server's files with Range support; paths under /cut/ stop half-way once."""
+    """Serves the server's files with Range support; paths under /cut/ stop half-way once, under
+    /slow/ trickle a byte every 20 ms for 2 s and stop (once), under /long/ go on past the file
+    with up to 64 MB of other bytes and no Content-Length."""
 
     def log_message(self, *args) -> None:  # keep test output quiet
         pass
@@ -49,8 +52,7 @@ class _Handler(http.server.BaseHTTPRequestHandler):
     def do_GET(self) -> None:
         server = self.server
         server.requests.append((self.path, self.headers.get("Range")))
-        cut = self.path.startswith("/cut/")
-        name = self.path.removeprefix("/cut/").lstrip("/")
+        mode, _, name = self.path.lstrip("/").rpartition("/")
         path = server.root / name
         if not path.is_file():
             self.send_error(404, "Not Found")
@@ -67,15 +69,29 @@ class _Handler(http.server.BaseHTTPRequestHandler):
         else:
             self.send_response(200)
         body = data[start:]
-        self.send_header("Content-Length", str(len(body)))
+        if mode != "long":
+            self.send_header("Content-Length", str(len(body)))
         self.end_headers()
-        if cut and not server.cut_done:
-            server.cut_done = True
-            self.wfile.write(body[: len(body) // 2])
-            self.wfile.flush()
-            self.connection.shutdown(2)  # the transfer dies mid-file
-            return
-        self.wfile.write(body)
+        try:
+            if mode == "cut" and not server.cut_done:
+                server.cut_done = True
+                self.wfile.write(body[: len(body) // 2])
+                self.wfile.flush()
+                self.connection.shutdown(2)  # the transfer dies mid-file
+            elif mode == "slow" and not server.slow_done:
+                server.slow_done = True
+                for byte in body[:100]:
+                    self.wfile.write(bytes([byte]))
+                    self.wfile.flush()
+                    time.sleep(0.02)
+                self.connection.shutdown(2)
+            else:
+                self.wfile.write(body)
+                for _ in range(64 if mode == "long" else 0):
+                    self.wfile.write(bytes(1 << 20))
+                    server.sent_past_the_end += 1 << 20
+        except (BrokenPipeError, ConnectionResetError):
+            pass  # the client stopped reading
 
 
 @pytest.fixture
@@ -83,7 +99,8 @@ def http_server(tmp_path):
     root = tmp_path / "served"
     root.mkdir()
     server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), _Handler)
-    server.root, server.requests, server.cut_done = root, [], False
+    server.root, server.requests, server.cut_done, server.slow_done = root, [], False, False
+    server.sent_past_the_end = 0
     thread = threading.Thread(target=server.serve_forever, daemon=True)
     thread.start()
     server.url = f"http://127.0.0.1:{server.server_address[1]}"

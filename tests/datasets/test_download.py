@@ -5,7 +5,7 @@ import shutil
 import pytest
 
 from kpbench import datasets
-from kpbench.datasets import DatasetError, catalogue, schema
+from kpbench.datasets import DatasetError, catalogue, download, schema
 from kpbench.fileio import file_sha256
 
 from conftest import SMALL
@@ -64,7 +64,7 @@ def test_file_urls_work(small_dataset, tmp_path):
 def test_hash_mismatch_leaves_no_file(small_dataset, http_server, tmp_path):
     shutil.copyfile(small_dataset, http_server.root / "small-v0.h5")
     path, _ = _catalogue(tmp_path, small_dataset, [f"{http_server.url}/small-v0.h5"], sha256="0" * 64)
-    with pytest.raises(DatasetError, match="sha256 or size mismatch"):
+    with pytest.raises(DatasetError, match="sha256 mismatch"):
         datasets.get("small-v0", catalogue_path=path, progress=False)
     assert _cache_is_clean()
 
@@ -99,6 +99,62 @@ def test_a_corrupted_cache_file_is_fetched_again(small_dataset, http_server, tmp
     final.parent.mkdir(parents=True)
     final.write_bytes(small_dataset.read_bytes()[: entry["size"] // 3])  # what D4RL would reuse
     assert file_sha256(datasets.get("small-v0", catalogue_path=path, progress=False)) == entry["sha256"]
+
+
+def test_a_download_stops_at_the_catalogue_size(small_dataset, http_server, tmp_path):
+    """A server that goes on past the file (no Content-Length): the download took all 64 MB of
+    it before checking; it now stops at the catalogue's size."""
+    shutil.copyfile(small_dataset, http_server.root / "small-v0.h5")
+    path, entry = _catalogue(tmp_path, small_dataset, [f"{http_server.url}/long/small-v0.h5"])
+    assert file_sha256(datasets.get("small-v0", catalogue_path=path, progress=False)) == entry["sha256"]
+    assert http_server.sent_past_the_end < 32 << 20  # what the socket buffers took, at most
+
+
+def test_a_server_announcing_another_size_is_refused_before_any_byte(small_dataset, http_server, tmp_path):
+    shutil.copyfile(small_dataset, http_server.root / "small-v0.h5")
+    path, _ = _catalogue(tmp_path, small_dataset, [f"{http_server.url}/small-v0.h5"], size=1000)
+    with pytest.raises(DatasetError, match=f"serves {small_dataset.stat().st_size} bytes, not the catalogue's 1000"):
+        datasets.get("small-v0", catalogue_path=path, progress=False)
+    assert _cache_is_clean()
+
+
+@pytest.mark.parametrize(
+    "limits, reason",
+    [({"MIN_RATE": 1000, "RATE_WINDOW_SECONDS": 0.3}, "below 1 kB/s"), ({"DEADLINE_SECONDS": 0.5}, "past the 0.5 s")],
+)
+def test_a_trickle_stops_keeps_its_part_and_the_next_get_resumes(
+    small_dataset, http_server, tmp_path, monkeypatch, limits, reason
+):
+    """A byte every 20 ms: the download waited for it without end (here the server gives up
+    after 2 s); it now stops below the minimum rate or past the deadline, keeping the .part."""
+    for name, value in limits.items():
+        monkeypatch.setattr(download, name, value, raising=False)  # older code: a failure, not an error
+    shutil.copyfile(small_dataset, http_server.root / "small-v0.h5")
+    path, entry = _catalogue(tmp_path, small_dataset, [f"{http_server.url}/slow/small-v0.h5"])
+    partial = catalogue.cache_path("small-v0").with_name("small-v0.h5.part")
+    with pytest.raises(DatasetError, match=reason) as caught:
+        datasets.get("small-v0", catalogue_path=path, progress=False)
+    kept = partial.stat().st_size
+    assert 0 < kept < 100 and f"{kept} of {entry['size']} bytes are kept in {partial}" in str(caught.value)
+    assert file_sha256(datasets.get("small-v0", catalogue_path=path, progress=False)) == entry["sha256"]
+    assert http_server.requests[-1] == ("/slow/small-v0.h5", f"bytes={kept}-")
+
+
+def test_a_mirror_that_is_not_a_url_still_lets_get_generate(small_dataset, tmp_path, monkeypatch):
+    """KPBENCH_DATA_URL=notaurl raised urllib's ValueError out of get, --generate or not."""
+    path, _ = _catalogue(tmp_path, small_dataset, [])
+    monkeypatch.setenv("KPBENCH_DATA_URL", "notaurl")
+    with pytest.raises(DatasetError, match=r"notaurl/small-v0\.h5: not an http\(s\):// or file:// URL") as caught:
+        datasets.get("small-v0", catalogue_path=path, progress=False)
+    assert "set KPBENCH_DATA_URL to a mirror's URL" in str(caught.value) and "--generate" in str(caught.value)
+    collected = []
+
+    def collect(plan, out, **options):  # as collection would, in a fraction of the time
+        collected.append(out)
+        return shutil.copyfile(small_dataset, out)
+
+    monkeypatch.setattr(datasets, "collect", collect)
+    assert datasets.get("small-v0", generate=True, catalogue_path=path, progress=False) == collected[0]
 
 
 def _cache_a_local_build(small_dataset, tmp_path):
