@@ -62,7 +62,7 @@ def evaluate_onnx(
         "task": task.describe(),
         "policy": portable_path(policy_path),
         "policy_sha256": file_sha256(policy_path),
-        "trained_on": policy.metadata.get("task", {}).get("id"),
+        "trained_on": policy.trained_on,
         "seed": seed,
         "episodes": episodes,
         **summary(returns),

@@ -79,13 +79,30 @@ class OnnxPolicy:
             raise PolicyError(f"{self.path}: expected one input of shape (batch, observation dims)")
         self.input_name = inputs[0].name
         self.observation_dims = inputs[0].shape[1]
-        raw = self.session.get_modelmeta().custom_metadata_map.get("kpbench")
-        self.metadata: dict[str, Any] = json.loads(raw) if raw else {}
+        self.metadata: dict[str, Any] = self._metadata(self.session.get_modelmeta().custom_metadata_map.get("kpbench"))
+
+    def _metadata(self, raw: str | None) -> dict[str, Any]:
+        """The file's kpbench metadata (empty if none); refuses any that is not a JSON object."""
+        try:
+            metadata = json.loads(raw) if raw else {}
+        except ValueError:
+            metadata = None
+        if not isinstance(metadata, dict):
+            raise PolicyError(
+                f"{self.path}: its kpbench metadata is not a JSON object; re-export it with kpbench train"
+            )
+        return metadata
+
+    @property
+    def trained_on(self) -> str | None:
+        """The id of the task the metadata says the policy was trained on, if it says one."""
+        task = self.metadata.get("task")
+        return task.get("id") if isinstance(task, dict) and isinstance(task.get("id"), str) else None
 
     def check_task(self, task_id: str, observation_dims: int) -> None:
         """Refuses a policy whose input does not fit the task's observations."""
         if isinstance(self.observation_dims, int) and self.observation_dims != observation_dims:
-            trained = self.metadata.get("task", {}).get("id", "another task")
+            trained = self.trained_on or "another task"
             raise PolicyError(
                 f"{self.path}: takes {self.observation_dims}-dim observations (trained on {trained}); "
                 f"{task_id} gives {observation_dims}"
@@ -95,5 +112,11 @@ class OnnxPolicy:
         observations = np.asarray(observations, dtype=np.float32)
         if observations.ndim == 1:
             observations = observations[None]
-        (actions,) = self.session.run(None, {self.input_name: observations})
+        actions = self.session.run(None, {self.input_name: observations})[0]
+        if not isinstance(actions, np.ndarray) or actions.ndim != 2 or len(actions) != len(observations):
+            shape = getattr(actions, "shape", type(actions).__name__)
+            raise PolicyError(
+                f"{self.path}: gave actions of shape {shape} for {len(observations)} observations; "
+                "its first output must be (batch, action dims)"
+            )
         return actions
