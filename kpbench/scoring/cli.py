@@ -44,7 +44,9 @@ def run(
             print(f"rejected: {problem}", file=sys.stderr)
     marks = verification.load_marks([folder.parent, out_dir])
     cache = verification.verify(accepted, out_dir, episodes, marks=marks) if verify else marks
-    scored = board.score(accepted, verification.statuses(cache), reps=BOOTSTRAP_REPS if reps is None else reps)
+    scored = board.score(
+        accepted, verification.statuses(cache, accepted), reps=BOOTSTRAP_REPS if reps is None else reps
+    )
     warnings = board.simulator_warnings(accepted)
     for warning in warnings:
         print(f"warning: {warning}", file=sys.stderr)

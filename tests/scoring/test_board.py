@@ -108,10 +108,15 @@ def test_each_entry_shows_its_simulator_and_a_different_one_is_warned_about(writ
 def test_a_board_written_elsewhere_reads_the_leaderboard_s_submissions_and_keeps_their_marks(
     write, tmp_path, monkeypatch
 ):
-    path = write("ppo.json", submission("PPO", reference=True))
-    (accepted,), _ = board.load([path])
-    statuses = {"cheetah-joints-v0": "verified", "walker-joints-v0": "verified"}
-    marks = {accepted.sha256: {"file": "ppo.json", "results": {t: {"status": s} for t, s in statuses.items()}}}
+    data = submission("PPO", reference=True)
+    for result in data["results"].values():
+        for entry in result["seeds"]:
+            entry["policy"] = "policy.onnx"
+    policy = write("policy.onnx", "a policy")  # marks hold while the policies re-run are unchanged
+    (accepted,), _ = board.load([write("ppo.json", data)])
+    details = [{"seed": i, "policy_sha256": hashlib.sha256(policy.read_bytes()).hexdigest()} for i in range(3)]
+    record = {"status": "verified", "details": details}
+    marks = {accepted.sha256: {"file": "ppo.json", "results": dict.fromkeys(data["results"], record)}}
     (tmp_path / "verification.json").write_text(json.dumps(marks))
     monkeypatch.chdir(tmp_path.parent)
     monkeypatch.setattr(scoring_cli, "SUBMISSIONS", Path(tmp_path.name, "submissions"))

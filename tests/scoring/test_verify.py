@@ -1,69 +1,128 @@
 import json
+from pathlib import Path
 
-import numpy as np
-import torch
-from rsl_rl.models import MLPModel
-from tensordict import TensorDict
+import pytest
 
 from kpbench.rl.evaluate import evaluate_onnx
-from kpbench.rl.policy import export_onnx
-from kpbench.scoring import board, verify
+from kpbench.scoring import board, sandbox, verify
 
+from . import onnx_models
 from .conftest import submission
+from .onnx_models import ship
 
+REPOSITORY = Path(__file__).resolve().parents[2]
 EPISODES = 2
+TASK = "cheetah-joints-v0"
+# generous on time (a worker starts in about 5 s on a busy machine), tight on memory
+QUICK = sandbox.Limits(startup_seconds=90, seconds_per_episode=10, memory_bytes=4 << 30)
 
 
-def _policy(path):
-    torch.manual_seed(0)
-    obs = TensorDict({"policy": torch.zeros(1, 17)}, batch_size=[1])
-    actor = MLPModel(obs, {"actor": ["policy"]}, "actor", 6, hidden_dims=[32], activation="relu")
-    return export_onnx(actor, path, {"task": {"id": "cheetah-joints-v0"}})
+def _quiet(line):
+    pass
 
 
-def test_a_tampered_claim_is_not_verified_and_an_honest_one_is(write, tmp_path):
-    policy = _policy(tmp_path / "submissions" / "policy.onnx")
-    reached = evaluate_onnx("cheetah-joints", str(policy), EPISODES, verify.VERIFY_SEED)["mean"]
+def _with_policies(method, returns, policy="policy.onnx", **extra):
+    data = submission(method, {TASK: returns}, **extra)
+    for entry in data["results"][TASK]["seeds"]:
+        entry["policy"] = policy
+    return data
 
-    def claims(returns):
-        data = submission("X", {"cheetah-joints-v0": returns})
-        for entry in data["results"]["cheetah-joints-v0"]["seeds"]:
-            entry["policy"] = "policy.onnx"
-        return data
 
-    honest = write("honest.json", claims([reached] * 3))
-    tampered = write("tampered.json", claims([reached, reached + 400, reached]))
-    without = write("without.json", submission("Y", {"cheetah-joints-v0": [1.0, 2.0, 3.0]}))
-    accepted, _ = board.load([honest, tampered, without])
-    cache = verify.verify(accepted, tmp_path, EPISODES, log=lambda line: None)
-    status = {s.path.name: verify.statuses(cache)[s.sha256]["cheetah-joints-v0"] for s in accepted}
+@pytest.fixture(scope="module")
+def reached(tmp_path_factory):
+    """The mean return of ``onnx_models.linear(0.1)`` on the held-out seeds (run in-process)."""
+    path = tmp_path_factory.mktemp("reached") / "policy.onnx"
+    path.write_bytes(onnx_models.linear(0.1))
+    return evaluate_onnx(TASK, str(path), EPISODES, verify.VERIFY_SEED)["mean"]
+
+
+def test_each_result_is_verified_on_its_own_and_only_an_honest_one_is_marked(write, tmp_path, reached):
+    ship(tmp_path, "policy.onnx", onnx_models.linear(0.1))
+    ship(tmp_path, "raising.onnx", onnx_models.raising())
+    broken = write("broken.json", _with_policies("B", [1.0, 2.0, 3.0], "raising.onnx"))
+    honest = write("honest.json", _with_policies("X", [reached] * 3))
+    tampered = write("tampered.json", _with_policies("X", [reached, reached + 400, reached]))
+    without = write("without.json", submission("Y", {TASK: [1.0, 2.0, 3.0]}))
+    accepted, _ = board.load([broken, honest, tampered, without])
+    cache = verify.verify(accepted, tmp_path, EPISODES, log=_quiet, limits=QUICK)
+    status = {s.path.name: verify.statuses(cache, accepted)[s.sha256][TASK] for s in accepted}
+    # a policy that breaks onnxruntime costs only its own result
+    assert (
+        status["broken.json"].startswith("failed: seed 0: Fail: [ONNXRuntimeError]")
+        and "Reshape" in status["broken.json"]
+    )
     assert status["honest.json"] == "verified"
     assert status["tampered.json"].startswith("failed: seed 1 claims") and "re-evaluated" in status["tampered.json"]
     assert status["without.json"] == "no policies"
-    scored = board.score(accepted, verify.statuses(cache), reps=50)
+    scored = board.score(accepted, verify.statuses(cache, accepted), reps=50)
     marks = {e.submission.path.name: e.all_verified for entries in scored.values() for e in entries}
-    assert marks == {"honest.json": True, "tampered.json": False, "without.json": False}
+    assert marks == {"broken.json": False, "honest.json": True, "tampered.json": False, "without.json": False}
     # the cache keeps the marks of unchanged files, and forgets an edited one
     saved = json.loads((tmp_path / verify.VERIFICATION_FILE).read_text())
     assert set(saved) == {s.sha256 for s in accepted}
-    honest.write_text(honest.read_text().replace('"X"', '"X2"'))
-    (edited,), _ = board.load([honest])
-    assert edited.sha256 not in verify.statuses(verify.load_cache(tmp_path))
-    verify.verify([edited], tmp_path, EPISODES, log=lambda line: None)
+    without.write_text(without.read_text().replace('"Y"', '"Y2"'))
+    (edited,), _ = board.load([without])
+    assert edited.sha256 not in verify.statuses(verify.load_cache(tmp_path), [edited])
+    verify.verify([edited], tmp_path, EPISODES, log=_quiet, limits=QUICK)
     files = [entry["file"] for entry in verify.load_cache(tmp_path).values()]
-    assert sorted(files) == ["honest.json", "tampered.json", "without.json"]  # the stale marks are gone
-    assert np.isfinite(reached)
+    assert sorted(files) == ["broken.json", "honest.json", "tampered.json", "without.json"]  # stale marks gone
 
 
-def test_a_missing_policy_file_fails_verification_with_its_reason(write, tmp_path):
-    data = submission("Z", {"cheetah-joints-v0": [1.0, 2.0, 3.0]})
-    for entry in data["results"]["cheetah-joints-v0"]["seeds"]:
-        entry["policy"] = "nowhere.onnx"
-    (loaded,), _ = board.load([write("z.json", data)])
-    status, _ = verify.verify_result(loaded, "cheetah-joints-v0", EPISODES)
+def test_a_claim_of_880_on_walker_joints_seed_4_s_policy_is_refused(write, tmp_path):
+    # the reference policy falls in about half its episodes: 10 re-run episodes averaged 442, and
+    # the old tolerance (3 x 329 x sqrt(2 / 10) = 441) took the claim
+    ship(tmp_path, "policy.onnx", (REPOSITORY / "baselines/policies/walker-joints-v0-seed4.onnx").read_bytes())
+    data = submission("W", {"walker-joints-v0": [880.0] * 3})
+    for entry in data["results"]["walker-joints-v0"]["seeds"]:
+        entry["policy"] = "policy.onnx"
+    (loaded,), _ = board.load([write("w.json", data)])
+    status, details = verify.verify_result(loaded, "walker-joints-v0", 10, QUICK)
+    assert status.startswith("failed: seed 0 claims 880.0"), status
+    assert details[0]["episodes"] == 50 and details[0]["tolerance"] <= 300 < 880 - details[0]["reevaluated"]
+
+
+def test_a_missing_policy_file_fails_verification_with_its_reason(write):
+    (loaded,), _ = board.load([write("z.json", _with_policies("Z", [1.0, 2.0, 3.0], "nowhere.onnx"))])
+    status, _ = verify.verify_result(loaded, TASK, EPISODES)
     assert status.startswith("failed: seed 0: ") and "no such policy file" in status
 
 
-def test_the_tolerance_is_50_or_three_standard_errors_of_the_difference():
-    assert verify.tolerance(10.0, 10) == 50.0
-    assert abs(verify.tolerance(300.0, 10) - 3 * 300 * (2 / 10) ** 0.5) < 1e-9
+@pytest.mark.parametrize(
+    ("model", "reason"),
+    [
+        ("list_metadata", "kpbench metadata is not a JSON object"),
+        ("scalar_output", "gave actions of shape ()"),
+        ("huge_allocation", "allocate"),
+    ],
+)
+def test_a_hostile_policy_fails_its_result_with_the_reason(write, tmp_path, model, reason):
+    ship(tmp_path, "policy.onnx", onnx_models.HOSTILE[model]())
+    (loaded,), _ = board.load([write("h.json", _with_policies("H", [1.0, 2.0, 3.0]))])
+    status, details = verify.verify_result(loaded, TASK, EPISODES, QUICK)
+    assert status.startswith("failed: seed 0: ") and reason in status, status
+    assert "\n" not in status and len(details) == 1  # one line; the other seeds were not run
+
+
+def test_a_policy_that_never_finishes_is_stopped_at_the_time_limit(write, tmp_path):
+    ship(tmp_path, "policy.onnx", onnx_models.endless_loop())
+    (loaded,), _ = board.load([write("h.json", _with_policies("H", [1.0, 2.0, 3.0]))])
+    limits = sandbox.Limits(startup_seconds=10, seconds_per_episode=1, memory_bytes=4 << 30)
+    status, _ = verify.verify_result(loaded, TASK, EPISODES, limits)
+    assert status == f"failed: seed 0: the policy ran past the 12 s limit for {EPISODES} episodes"
+
+
+def test_each_finished_result_is_kept_when_verification_is_interrupted(write, tmp_path):
+    ship(tmp_path, "policy.onnx", onnx_models.raising())
+    first = write("a.json", _with_policies("A", [1.0, 2.0, 3.0]))
+    second = write("b.json", _with_policies("B", [1.0, 2.0, 3.0]))
+    accepted, _ = board.load([first, second])
+
+    def interrupt(line):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        verify.verify(accepted, tmp_path, EPISODES, log=interrupt, limits=QUICK)
+    saved = verify.load_cache(tmp_path)
+    assert list(saved) == [accepted[0].sha256] and saved[accepted[0].sha256]["results"][TASK]["status"].startswith(
+        "failed: seed 0: "
+    )
