@@ -54,7 +54,9 @@ def run(
     marks_dir = tempfile.TemporaryDirectory() if verify and check_only else contextlib.nullcontext(out_dir)
     with marks_dir as where_marks_go:
         cache = verification.verify(accepted, Path(where_marks_go), episodes, marks=marks) if verify else marks
-    scored = board.score(accepted, verification.statuses(cache), reps=BOOTSTRAP_REPS if reps is None else reps)
+    scored = board.score(
+        accepted, verification.statuses(cache, accepted), reps=BOOTSTRAP_REPS if reps is None else reps
+    )
     warnings = board.simulator_warnings(accepted)
     for warning in warnings:
         print(f"warning: {warning}", file=sys.stderr)
@@ -112,7 +114,12 @@ def add_commands(commands) -> None:
         "with FILES, nothing is written unless --out is given)",
     )
     p.add_argument("--verify", action="store_true", help="re-run submitted ONNX policies on held-out seeds")
-    p.add_argument("--episodes", type=int, default=10, help="episodes per policy when verifying (default 10)")
+    p.add_argument(
+        "--episodes",
+        type=int,
+        default=10,
+        help="first batch of episodes per policy when verifying (default 10; more, up to 50, while the mean is noisy)",
+    )
     p.add_argument(
         "--reps",
         type=int,
