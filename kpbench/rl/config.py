@@ -112,6 +112,22 @@ def runner_config(config: dict[str, Any]) -> dict[str, Any]:
     return train
 
 
+# [env] keys that become keyword arguments of kpbench.make: they change the observation, so the
+# run's task record (``TaskSpec.describe``) shows them and its results are named apart (run_name).
+ENV_OPTIONS = ("include_confidence",)
+
+
+def env_options(config: dict[str, Any]) -> dict[str, Any]:
+    """The ``kpbench.make`` keyword arguments that ``config``'s [env] section sets."""
+    return {key: config["env"][key] for key in ENV_OPTIONS if key in config["env"]}
+
+
+def run_name(task: dict[str, Any]) -> str:
+    """The name of a run's results and policy: the task id, and ``-confidence`` where the
+    learned keypoints' confidences were part of the observation."""
+    return task["id"] + ("-confidence" if task.get("include_confidence") else "")
+
+
 def steps_per_update(config: dict[str, Any]) -> int:
     """Env steps collected between two PPO updates: envs x steps per env."""
     return int(config["env"]["num_envs"]) * int(config["runner"]["num_steps_per_env"])

@@ -16,6 +16,7 @@ import numpy as np
 
 from kpbench.errors import MissingFileError
 from kpbench.fileio import atomic_path, write_json_atomic
+from kpbench.rl.config import run_name
 
 # The study's Table 2 (Gym's reward scale, 5M steps, 5 seeds) and CleanRL's PPO on dm_control at
 # 1M steps (3 seeds): references, not comparable numbers - the study's scale is not 0-1000.
@@ -28,7 +29,12 @@ STUDY_TABLE_2 = {
     ("walker", "learned-kp"): "2844 ± 1907",
 }
 CLEANRL_1M = {"cheetah": "432.6 ± 82.5", "walker": "392.5 ± 56.3"}
-OBSERVATIONS = ("joints", "true-kp", "learned-kp")
+OBSERVATIONS = ("joints", "true-kp", "learned-kp", "learned-kp+confidence")
+
+
+def observation_family(task: dict) -> str:
+    """A result's row: its observation, ``learned-kp+confidence`` where the confidences were in it."""
+    return task["observation"] + ("+confidence" if task.get("include_confidence") else "")
 
 
 def collect(runs: str | os.PathLike, baselines: str | os.PathLike) -> list[Path]:
@@ -39,7 +45,7 @@ def collect(runs: str | os.PathLike, baselines: str | os.PathLike) -> list[Path]
     copied = []
     for result_path in sorted(runs.glob("*/seed*/result.json")):
         result = json.loads(result_path.read_text())
-        name = f"{result['task']['id']}-seed{result['seed']}"
+        name = f"{run_name(result['task'])}-seed{result['seed']}"
         with atomic_path(baselines / "policies" / f"{name}.onnx") as temporary:
             shutil.copyfile(result_path.parent / result["policy"], temporary)
         result = {**result, "policy": f"../policies/{name}.onnx"}
@@ -55,7 +61,7 @@ def load_results(results: str | os.PathLike) -> dict[tuple[str, str, str], list[
     for path in sorted(Path(results).glob("*.json")):
         result = json.loads(path.read_text())
         task = result["task"]
-        grouped[(task["domain"], task["observation"], task["background"])].append(result)
+        grouped[(task["domain"], observation_family(task), task["background"])].append(result)
     for key, runs in grouped.items():
         newest = max(r["task"]["version"] for r in runs)
         grouped[key] = sorted((r for r in runs if r["task"]["version"] == newest), key=lambda r: r["seed"])
@@ -97,8 +103,8 @@ def table(grouped: dict[tuple[str, str, str], list[dict]]) -> str:
             if None not in at_common:
                 common_text = f"{np.mean(at_common):.1f} ± {np.std(at_common):.1f} ({common:,})"
             lines.append(
-                f"| {runs[0]['task']['id']} | {len(runs)} | {steps:,} | {finals.mean():.1f} ± {finals.std():.1f} "
-                f"| {common_text} | {STUDY_TABLE_2[(domain, observation)]} | {CLEANRL_1M[domain]} |"
+                f"| {run_name(runs[0]['task'])} | {len(runs)} | {steps:,} | {finals.mean():.1f} ± {finals.std():.1f} "
+                f"| {common_text} | {STUDY_TABLE_2.get((domain, observation), '-')} | {CLEANRL_1M[domain]} |"
             )
     return "\n".join(lines)
 

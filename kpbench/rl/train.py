@@ -82,10 +82,17 @@ def train(
 
     torch.manual_seed(seed)
     np.random.seed(seed)
+    options = configs.env_options(config)
     env = RslRlVecEnv(
-        config["task"], config["env"]["num_envs"], TRAINING_SEED_STRIDE * seed, config["env"]["vectorization"]
+        config["task"],
+        config["env"]["num_envs"],
+        TRAINING_SEED_STRIDE * seed,
+        config["env"]["vectorization"],
+        **options,
     )
-    evaluation_envs = make_vec(config["task"], config["evaluation"]["episodes"], config["env"]["vectorization"])
+    evaluation_envs = make_vec(
+        config["task"], config["evaluation"]["episodes"], config["env"]["vectorization"], **options
+    )
     log_dir = out / "rsl_rl"
     log_dir.mkdir(exist_ok=True)
     with open(log_dir / "console.log", "a") as console, contextlib.redirect_stdout(console):  # its model printout

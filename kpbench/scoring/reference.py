@@ -55,6 +55,8 @@ def submission(
     runs: dict[str, list[dict]] = defaultdict(list)
     for path in sorted(Path(results).glob("*.json")):
         result = json.loads(path.read_text())
+        if result["task"].get("include_confidence"):
+            continue  # a study of the observation, not a benchmark task: no leaderboard entry
         runs[result["task"]["id"]].append({**result, "_path": path})
     entries = {}
     for task_id, task_runs in sorted(runs.items()):

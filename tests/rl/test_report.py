@@ -34,3 +34,37 @@ def test_report_counts_only_the_newest_version_of_a_task(tiny_run, tmp_path):
             (results / f"{task['id']}-seed{seed}.json").write_text(json.dumps({**result, "task": task, "seed": seed}))
     table = report(results, tmp_path)
     assert "| cheetah-joints-v1 | 1 |" in table and "cheetah-joints-v0" not in table
+
+
+def test_a_confidence_run_sees_the_confidences_and_is_its_own_row(tiny_run, tmp_path):
+    from kpbench.rl.config import config_dir
+    from kpbench.rl.train import train
+    from kpbench.scoring.reference import submission
+
+    from .conftest import TINY
+
+    folder = tmp_path / "sweep" / "cheetah-learned-kp" / "seed0"
+    tiny = {**TINY, "env": {"num_envs": 2, "vectorization": "sync"}}
+    result = train(
+        "cheetah-learned-kp", 32, 0, folder, config_dir() / "learned-kp-confidence.toml", tiny, progress=False
+    )
+    assert result["task"]["include_confidence"] and result["config"]["env"]["include_confidence"]
+    with open(folder / "policy.onnx", "rb") as onnx_file:
+        import onnx
+
+        graph = onnx.load(onnx_file).graph
+    width = graph.input[0].type.tensor_type.shape.dim[1].dim_value
+    assert width == 3 * 10 + 9  # 10 keypoints (x, y) and the velocities, then the 10 confidences
+    _, plain = tiny_run
+    results = tmp_path / "baselines" / "results"
+    collect(tmp_path / "sweep", tmp_path / "baselines")
+    assert [p.name for p in results.iterdir()] == [f"{result['task']['id']}-confidence-seed0.json"]
+    table = report(results, tmp_path)
+    assert f"| {result['task']['id']}-confidence | 1 | 32 |" in table
+    # not a benchmark task: the leaderboard's reference submission leaves it out
+    confidence = json.loads((results / f"{result['task']['id']}-confidence-seed0.json").read_text())
+    for seed in (1, 2, 3):
+        (results / f"confidence-seed{seed}.json").write_text(json.dumps({**confidence, "seed": seed}))
+        (results / f"cheetah-joints-v0-seed{seed}.json").write_text(json.dumps({**plain, "seed": seed}))
+    made = submission(results, tmp_path / "ref.json")
+    assert list(made["results"]) == ["cheetah-joints-v0"]
