@@ -70,8 +70,11 @@ setup(
             "ray>=2.9,<3",
             "rliable>=1.2,<2",
             "pandas>=1.4,<3",
+            "minari[hdf5]>=0.5.4,<0.6",  # the Minari export is tested against the real package
         ],
         "ray": ["ray>=2.9,<3"],
+        # kpbench data export --minari (tested with 0.5.4; its jpeg_encoding=False keeps images lossless).
+        "minari": ["minari[hdf5]>=0.5.4,<0.6"],
     },
     entry_points={"console_scripts": ["kpbench=kpbench.cli:main"]},
     classifiers=[

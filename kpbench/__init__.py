@@ -10,6 +10,7 @@ learned from pixels? Tasks on dm_control's cheetah and walker, as Gymnasium envs
 from kpbench import glbackend  # noqa: F401  isort: skip
 
 from kpbench import errors
+from kpbench.aligned import AlignedEnv, make_aligned
 from kpbench.env import KeypointEnv, make
 from kpbench.registry import list_tasks, observation_shape, register_with_gymnasium, spec
 from kpbench.spec import TaskSpec
@@ -19,12 +20,14 @@ from kpbench.version import __version__
 register_with_gymnasium()
 
 __all__ = [
+    "AlignedEnv",
     "KeypointEnv",
     "TaskSpec",
     "__version__",
     "errors",
     "list_tasks",
     "make",
+    "make_aligned",
     "make_vec",
     "observation_shape",
     "spec",

@@ -5,7 +5,9 @@
 Run it from the repository's folder: the v1 datasets' policy sources are its baselines/policies.
 Collects each dataset into --out (about 20 s a black 10k dataset and 30 s a textured one on 2 cores),
 then rewrites kpbench/datasets/catalogue.json with each file's sha256, size and state digest,
-keeping the URLs already listed. Upload the files, add their URLs, commit the catalogue.
+keeping the URLs already listed (``--url-base URL`` adds ``URL/NAME.h5``). To publish:
+``kpbench data publish /some/dir/*.h5 --out site --url-base URL``, upload ``site/``, run this again with
+``--url-base URL`` (the files are kept in --out: nothing is collected twice), commit the catalogue.
 """
 
 from __future__ import annotations
@@ -103,6 +105,31 @@ for _domain in ("cheetah", "walker"):
 # v2: v1 and poses at any pitch (see _v1_train), for the textured cheetah detector.
 STANDARD["cheetah-textured-30k-v2"] = ("cheetah-joints-textured", _v1_train("cheetah", flips=True), "detector training")
 
+# Offline RL: whole 1000-step episodes (1001 frames) at three policy qualities, D4RL-style:
+# uniform random actions; the seed-0 joints policy at 300k of its 1M steps; the same policy at
+# 1M. Both policies act with action noise of std 0.1, so that the data covers a little more than
+# the policy's own path. 50 episodes (50k steps) each: what fits a sitting on 2 cores.
+OFFLINE_EPISODES = 50
+OFFLINE_QUALITIES = {
+    "random": ("random",),
+    "medium": ("policy:baselines/policies/{domain}-joints-v0-seed0-300k.onnx@0.1",),
+    "expert": ("policy:baselines/policies/{domain}-joints-v0-seed0.onnx@0.1",),
+}
+for _domain in ("cheetah", "walker"):
+    for _background in ("black", "textured"):
+        for _quality, _sources in OFFLINE_QUALITIES.items():
+            STANDARD[f"{_domain}-{_background}-offline-{_quality}-{OFFLINE_EPISODES}k-v0"] = (
+                f"{_domain}-joints" + ("" if _background == "black" else f"-{_background}"),
+                dict(
+                    frames=OFFLINE_EPISODES * 1001,
+                    sources=tuple(source.format(domain=_domain) for source in _sources),
+                    seed=200,
+                    episode_steps=1001,
+                    shards=2,
+                ),
+                f"offline RL ({_quality} policy, whole episodes)",
+            )
+
 
 def _description(name: str, task: str, plan: dict, purpose: str) -> str:
     kinds = sorted({s.split(":")[0] for s in plan["sources"]}, key=["random", "pose", "policy"].index)
@@ -113,6 +140,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", required=True, type=Path, help="folder for the collected files")
     parser.add_argument("--only", nargs="+", choices=list(STANDARD), help="just these datasets")
+    parser.add_argument(
+        "--url-base", help="the host folder the files are served from: adds URL/NAME.h5 to each entry's URLs"
+    )
     args = parser.parse_args()
     old = json.loads(catalogue.CATALOGUE.read_text())["datasets"]
     urls = {entry["name"]: entry.get("urls", []) for entry in old}
@@ -123,7 +153,10 @@ def main() -> None:
         path = args.out / f"{name}.h5"
         if not path.exists():
             datasets.collect(datasets.Plan(task, **plan), path)
-        entry = datasets.publish(path, tuple(urls.get(name, [])))
+        listed = list(urls.get(name, []))
+        if args.url_base and f"{args.url_base.rstrip('/')}/{name}.h5" not in listed:
+            listed.append(f"{args.url_base.rstrip('/')}/{name}.h5")
+        entry = datasets.publish(path, tuple(listed))
         entry["description"] = _description(name, task, plan, purpose)
         entries[name] = entry
         print(f"{name}: {entry['size'] / 1e6:.1f} MB, sha256 {entry['sha256']}")

@@ -16,6 +16,7 @@ FLOORS = {
     "observations": 4,
     "registry": 5,
     "env": 6,
+    "aligned": 7,  # several providers of one env
     "workers": 7,  # the two ends of the async vector env's worker processes
     "vector": 8,
     **dict.fromkeys(("loops", "rollout"), 9),  # timed env loops of the benches; episodes as pictures

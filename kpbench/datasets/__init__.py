@@ -4,17 +4,21 @@
 >>> path = datasets.get("walker-black-10k-v0", generate=True)       # cached, verified
 >>> train = datasets.load("walker-black-10k-v0", split="train")     # a torch Dataset
 >>> frames = datasets.load(path, split="test", kind="numpy")        # no torch needed
+>>> episodes = datasets.load("walker-black-offline-expert-10k-v0", kind="episodes")
 """
 
 from __future__ import annotations
 
 import logging
 import os
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from kpbench.datasets import catalogue, chunks, download, schema
+from kpbench.aligned import OBSERVATIONS
+from kpbench.datasets import catalogue, chunks, download, episodes, schema
 from kpbench.datasets.collection import Plan, clean_folder, collect
+from kpbench.datasets.episodes import Episode, Episodes
 from kpbench.datasets.reader import KeypointFrames
 from kpbench.datasets.schema import DatasetError
 from kpbench.errors import InvalidArgumentError
@@ -24,7 +28,19 @@ from kpbench.fileio import file_sha256
 # through logging, where the CLI shows them and a library user may silence them.
 LOG = logging.getLogger(__name__)
 
-__all__ = ["DatasetError", "KeypointFrames", "Plan", "collect", "get", "load", "publish", "resolve", "verify"]
+__all__ = [
+    "DatasetError",
+    "Episode",
+    "Episodes",
+    "KeypointFrames",
+    "Plan",
+    "collect",
+    "get",
+    "load",
+    "publish",
+    "resolve",
+    "verify",
+]
 
 
 def resolve(name_or_path: str | os.PathLike) -> Path:
@@ -46,14 +62,23 @@ def get_command(entry: catalogue.Entry) -> str:
     return f"kpbench data get {entry.name}" + ("" if downloadable else " --generate")
 
 
-def load(name_or_path: str | os.PathLike, split: str = "train", kind: str = "torch"):
+def load(
+    name_or_path: str | os.PathLike,
+    split: str = "train",
+    kind: str = "torch",
+    observations: Sequence[str] = OBSERVATIONS,
+):
     """The frames of ``split`` with their keypoints and state: a ``torch.utils.data.Dataset``
-    (``kind="torch"``) or a ``KeypointFrames`` (``kind="numpy"``, no torch needed)."""
+    (``kind="torch"``) or a ``KeypointFrames`` (``kind="numpy"``, no torch needed); or, with
+    ``kind="episodes"``, its whole episodes (``Episodes``: observations of each of
+    ``observations``, actions, rewards, terminations, truncations, infos), as Minari has them."""
+    if kind == "episodes":
+        return Episodes(resolve(name_or_path), split, observations)
     frames = KeypointFrames(resolve(name_or_path), split)
     if kind == "numpy":
         return frames
     if kind != "torch":
-        raise InvalidArgumentError(f"kind {kind!r} is not 'torch' or 'numpy'")
+        raise InvalidArgumentError(f"kind {kind!r} is not 'torch', 'numpy' or 'episodes'")
     from kpbench.datasets.torch_dataset import KeypointDataset
 
     return KeypointDataset(frames)
@@ -103,6 +128,7 @@ def get(name: str, generate: bool = False, progress: bool = True, catalogue_path
                 f"(runs `{entry.collect_command}`)"
             ) from None
         LOG.warning("%s%s; generating it locally", error, hint)
+        entry.check_policies()
         path = collect(entry.plan, final, progress=progress, expected_state_sha256=entry.state_sha256)
     catalogue.mark_verified(path, entry)
     return path
@@ -159,13 +185,23 @@ def publish(path: str | os.PathLike, urls: tuple[str, ...] = ()) -> dict[str, An
             "shards": plan["shards"],
         },
         "urls": list(urls),
+        **({"policies": policies} if (policies := _policy_digests(plan["sources"])) else {}),
         "sha256": file_sha256(path),
         "state_sha256": info["state_sha256"],
         "size": path.stat().st_size,
         "frames": info["frames"],
+        **({"returns": summary} if (summary := episodes.returns_summary(path)) else {}),
         "attributes": {
             k: info[k]
             for k in ("task_id", "background", "keypoint_names", "episodes", "kpbench_version", "software")
             if k in info
         },
     }
+
+
+def _policy_digests(specs: list[str]) -> dict[str, str]:
+    """The sha256 of each policy source's file, where it is at hand (as when just collected)."""
+    from kpbench.datasets import sources
+
+    paths = [sources.parse(spec).path for spec in specs if spec.startswith("policy:")]
+    return {str(path): file_sha256(path) for path in paths if path.is_file()}

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from kpbench.datasets.collection import Plan
 from kpbench.datasets.schema import DatasetError
-from kpbench.fileio import write_json_atomic
+from kpbench.fileio import file_sha256, write_json_atomic
 
 CATALOGUE = Path(__file__).with_name("catalogue.json")
 _SHA256 = re.compile(r"^[0-9a-f]{64}$")
@@ -32,6 +32,18 @@ class Entry:
     state_sha256: str
     size: int
     frames: int
+    policies: tuple[tuple[str, str], ...] = ()  # (policy path, sha256) of each policy source
+    mean_return: float | None = None  # over the episodes of its random and policy sources
+
+    def check_policies(self) -> None:
+        """Raises ``DatasetError`` where a policy source is not the file the dataset was made with:
+        a local collection with another policy would make another dataset."""
+        for path, sha256 in self.policies:
+            if Path(path).is_file() and file_sha256(path) != sha256:
+                raise DatasetError(
+                    f"{self.name}: policy {path} is not the one it was collected with (sha256 "
+                    f"{file_sha256(path)[:12]}… vs {sha256[:12]}…); restore it from the repository"
+                )
 
     @property
     def collect_command(self) -> str:
@@ -120,7 +132,26 @@ def _entry(raw: object, where: str) -> Entry:
     size, frames = _field(raw, "size", int, where), _field(raw, "frames", int, where)
     if frames != plan.frames or size <= 0:
         raise DatasetError(f"{where}: 'frames' must equal collect.frames and 'size' be positive")
-    return Entry(name, str(raw.get("description", "")), plan, tuple(urls), *digests, size, frames)
+    policies = raw.get("policies", {})
+    if not isinstance(policies, dict) or not all(
+        isinstance(k, str) and isinstance(v, str) and _SHA256.match(v) for k, v in policies.items()
+    ):
+        raise DatasetError(f"{where}: field 'policies' must map policy paths to sha256 digests")
+    returns = raw.get("returns")
+    mean_return = returns.get("mean") if isinstance(returns, dict) else None
+    if returns is not None and not isinstance(mean_return, (int, float)):
+        raise DatasetError(f"{where}: field 'returns' must be an object with a number 'mean'")
+    return Entry(
+        name,
+        str(raw.get("description", "")),
+        plan,
+        tuple(urls),
+        *digests,
+        size,
+        frames,
+        tuple(policies.items()),
+        None if mean_return is None else float(mean_return),
+    )
 
 
 def load(path: str | os.PathLike | None = None) -> dict[str, Entry]:

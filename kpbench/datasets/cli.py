@@ -1,4 +1,4 @@
-"""The dataset commands of ``kpbench``: ``data collect|list|get|verify|publish`` and ``bench data``."""
+"""The dataset commands of ``kpbench``: ``data collect|list|get|verify|export|publish`` and ``bench data``."""
 
 from __future__ import annotations
 
@@ -26,10 +26,15 @@ def _list(args: argparse.Namespace) -> None:
     from kpbench.datasets import catalogue
 
     entries = catalogue.load(args.catalogue)
-    print(f"{'name':26} {'frames':>7} {'size':>9}  {'cached':7} collect command")
+    width = max([26, *map(len, entries)])
+    print(f"{'name':{width}} {'frames':>7} {'size':>9} {'return':>7}  {'cached':7} collect command")
     for entry in entries.values():
         cached = "yes" if catalogue.cache_path(entry.name).exists() else "no"
-        print(f"{entry.name:26} {entry.frames:7d} {entry.size / 1e6:7.1f}MB  {cached:7} {entry.collect_command}")
+        mean = "-" if entry.mean_return is None else f"{entry.mean_return:.1f}"
+        print(
+            f"{entry.name:{width}} {entry.frames:7d} {entry.size / 1e6:7.1f}MB {mean:>7}  {cached:7} "
+            f"{entry.collect_command}"
+        )
     print(f"cache: {catalogue.cache_dir()}")
 
 
@@ -47,8 +52,33 @@ def _verify(args: argparse.Namespace) -> None:
 
 def _publish(args: argparse.Namespace) -> None:
     from kpbench import datasets
+    from kpbench.errors import InvalidArgumentError
 
-    print(json.dumps(datasets.publish(args.file, tuple(args.url)), indent=2))
+    paths = [datasets.resolve(name) for name in args.file]
+    if args.out is None:
+        if len(paths) != 1 or args.url_base:
+            raise InvalidArgumentError("give --out DIR to publish several files or to use --url-base")
+        print(json.dumps(datasets.publish(paths[0], tuple(args.url)), indent=2))
+        return
+    if args.url:
+        raise InvalidArgumentError("with --out, give the host's folder as --url-base URL, not --url")
+    from kpbench.datasets import publishing
+
+    entries = publishing.publish_folder(paths, args.out, args.url_base)
+    size = sum(entry["size"] for entry in entries)
+    print(
+        f"wrote {args.out}: {len(entries)} dataset(s), {size / 1e6:.1f} MB, with cards, SHA256SUMS and catalogue.json"
+    )
+
+
+def _export(args: argparse.Namespace) -> None:
+    from kpbench import datasets
+    from kpbench.datasets import minari_export
+
+    episodes = datasets.load(args.dataset, split=args.split, kind="episodes", observations=args.observations)
+    path = minari_export.export(episodes, args.minari, data_format=args.data_format)
+    print(f"wrote Minari dataset {args.minari} ({len(episodes)} episodes) to {path}")
+    print(f"read it with: minari.load_dataset({args.minari!r}); `minari show {args.minari}` describes it")
 
 
 def _bench(args: argparse.Namespace) -> None:
@@ -114,12 +144,37 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
     p.set_defaults(run=_verify)
 
     p = sub.add_parser(
-        "publish",
-        help="print the catalogue entry for a file",
-        description="Print the catalogue entry (sha256, size, frames, attributes) of a verified file.",
+        "export",
+        help="write a dataset's episodes as a Minari dataset",
+        description="Write the episodes of NAME (a catalogue dataset in the cache) or FILE.h5 as Minari "
+        "dataset DATASET_ID in $MINARI_DATASETS_PATH (default ~/.minari/datasets): a Dict of the "
+        "observations asked for, actions, rewards, terminations, truncations, the true 2D keypoints in "
+        "infos, and the env spec (recover_environment() gives the kpbench env back).",
     )
-    p.add_argument("file")
-    p.add_argument("--url", action="append", default=[], help="a URL the file will be served from (repeatable)")
+    p.add_argument("dataset", metavar="NAME|FILE", help="a catalogue dataset's name or a .h5 file")
+    p.add_argument("--minari", required=True, metavar="DATASET_ID", help="e.g. kpbench/walker-black/expert-v0")
+    p.add_argument(
+        "--observations",
+        nargs="+",
+        choices=["joints", "true_kp", "learned_kp", "pixels"],
+        default=["joints", "true_kp", "learned_kp", "pixels"],
+        help="observations to include (default all four)",
+    )
+    p.add_argument("--split", choices=["train", "test", "all"], default="all", help="episodes to export (default all)")
+    p.add_argument("--data-format", choices=["hdf5", "arrow"], default="hdf5", help="Minari's backend (default hdf5)")
+    p.set_defaults(run=_export)
+
+    p = sub.add_parser(
+        "publish",
+        help="a folder ready to upload, or one file's catalogue entry",
+        description="With --out DIR: verify each file and write DIR with the files, their dataset cards "
+        "(NAME.md, YAML front matter), SHA256SUMS and catalogue.json (entries with URLs under "
+        "--url-base). Without: print the catalogue entry of one verified file.",
+    )
+    p.add_argument("file", nargs="+", metavar="NAME|FILE", help="catalogue names (in the cache) or .h5 files")
+    p.add_argument("--out", help="the folder to write (new or empty)")
+    p.add_argument("--url-base", help="the URL the folder will be served from, e.g. https://host/kpbench/")
+    p.add_argument("--url", action="append", default=[], help="without --out: a URL of the file (repeatable)")
     p.set_defaults(run=_publish)
 
     BENCHMARK.add_old_spelling(sub, "bench", "kpbench data bench")

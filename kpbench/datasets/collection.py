@@ -52,7 +52,13 @@ class Plan:
             raise InvalidArgumentError("give at least one --source")
         for source in self.sources:
             sources.parse(source, self.noise)  # refuses bad sources before any work starts
-        object.__setattr__(self, "task_id", registry.spec(self.task_id).id)  # canonical, versioned
+        task = registry.spec(self.task_id)
+        if self.episode_steps > task.episode_steps + 1:
+            raise InvalidArgumentError(
+                f"--episode-steps {self.episode_steps}: {task.id}'s episodes are {task.episode_steps} steps, "
+                f"at most {task.episode_steps + 1} frames"
+            )
+        object.__setattr__(self, "task_id", task.id)  # canonical, versioned
         object.__setattr__(self, "sources", tuple(self.sources))
 
     @property

@@ -133,7 +133,9 @@ def _rollout(env, info, steps, act, observation=None) -> Iterator[Frame]:
         yield _frame(env, info, np.asarray(action), reward)
         if t < steps - 1:
             observation, reward, terminated, truncated, info = env.step(action)
-            if terminated or truncated:  # episodes are shorter than the task's; never expected
+            # A whole episode (the task's episode_steps + 1 frames) ends truncated by its time
+            # limit on its last step; the Plan refuses longer ones, and these tasks never terminate.
+            if terminated or (truncated and t < steps - 2):
                 raise RuntimeError(f"{env.task_spec.id}: episode ended inside a dataset episode")
 
 

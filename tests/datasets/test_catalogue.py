@@ -80,3 +80,28 @@ def test_malformed_catalogue_files(tmp_path, text):
 def test_unknown_dataset_names_the_closest():
     with pytest.raises(DatasetError, match="walker-black-10k-v0"):
         datasets.get("walker-blak-10k-v0")
+
+
+OFFLINE = [
+    f"{d}-{b}-offline-{q}-50k-v0"
+    for d in ("cheetah", "walker")
+    for b in ("black", "textured")
+    for q in ("random", "medium", "expert")
+]
+
+
+def test_the_offline_datasets_are_whole_episodes_of_three_qualities_from_shipped_policies():
+    entries = catalogue.load()
+    assert set(OFFLINE) <= set(entries)
+    for name in OFFLINE:
+        entry = entries[name]
+        assert entry.plan.episode_steps == 1001 and entry.frames == 50 * 1001, name
+        for path, sha256 in entry.policies:
+            assert datasets.catalogue.file_sha256(REPOSITORY / path) == sha256, f"{name}: {path} changed"
+        assert len(entry.policies) == sum(s.startswith("policy:") for s in entry.plan.sources)
+    for domain in ("cheetah", "walker"):
+        for background in ("black", "textured"):
+            means = [
+                entries[f"{domain}-{background}-offline-{q}-50k-v0"].mean_return for q in ("random", "medium", "expert")
+            ]
+            assert means == sorted(means) and means[0] < 0.5 * means[2], (domain, background, means)

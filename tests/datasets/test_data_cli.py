@@ -7,7 +7,7 @@ import pytest
 from kpbench import cli, datasets
 from kpbench.datasets import DatasetError
 
-DATA_COMMANDS = ["collect", "list", "get", "verify", "publish", "bench"]
+DATA_COMMANDS = ["collect", "list", "get", "verify", "export", "publish", "bench"]
 
 
 def kpbench_cli(*args, env=None):
@@ -29,6 +29,8 @@ def test_list_shows_the_catalogue_and_the_cache(capsys):
     for name in ("cheetah-black-10k-v0", "walker-black-10k-v0", "cheetah-textured-10k-v0", "walker-textured-10k-v0"):
         assert name in out
     assert " no " in out and "kpbench data collect walker-joints-v0 --frames 10000" in out
+    expert = next(line for line in out.splitlines() if line.startswith("walker-black-offline-expert-50k-v0 "))
+    assert " 816.3 " in expert and "--episode-steps 1001" in expert  # its mean return, at a glance
 
 
 def test_collect_verify_publish_get(tmp_path, small_dataset, capsys):
