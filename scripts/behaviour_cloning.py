@@ -19,6 +19,7 @@ import numpy as np
 import torch  # before dm_control (kpbench): see the README's notes on CUDA builds
 
 from kpbench import datasets, registry
+from kpbench.fileio import portable_path
 from kpbench.rl.evaluate import EVALUATION_SEED, run_episodes
 from kpbench.vector import make_vec
 
@@ -93,7 +94,7 @@ def main() -> None:
         envs.close()
     done = time.perf_counter()
     report = {
-        "dataset": str(args.dataset),
+        "dataset": portable_path(args.dataset),
         "task": registry.spec(task_id).id,
         "observation": args.observation,
         "training_steps": len(x),
