@@ -74,6 +74,7 @@ def card(path: str | os.PathLike, entry: dict[str, Any]) -> str:
         "| --- | --- |",
         f"| task | `{info['task_id']}` (background `{info['background']}`) |",
         f"| frames | {info['frames']:,} in {info['episodes']} episodes ({steps:,} steps) |",
+        f"| test split | episodes {', '.join(map(str, info['test_episodes']))} (the rest: train) |",
         f"| file | `{entry['name']}.h5`, {entry['size']:,} bytes |",
         f"| sha256 | `{entry['sha256']}` |",
         f"| state_sha256 | `{entry['state_sha256']}` (keypoints, states, actions, splits: equal on any machine) |",

@@ -105,3 +105,13 @@ def test_the_offline_datasets_are_whole_episodes_of_three_qualities_from_shipped
                 entries[f"{domain}-{background}-offline-{q}-50k-v0"].mean_return for q in ("random", "medium", "expert")
             ]
             assert means == sorted(means) and means[0] < 0.5 * means[2], (domain, background, means)
+
+
+def test_each_offline_dataset_has_its_card_and_the_card_names_its_file():
+    entries = catalogue.load()
+    for name in OFFLINE:
+        card = (REPOSITORY / "docs" / "cards" / f"{name}.md").read_text()
+        assert card.startswith("---\npretty_name: ") and entries[name].sha256 in card
+        assert entries[name].state_sha256 in card and f"{entries[name].mean_return:.2f}"[:-1] in card
+        for _, sha256 in entries[name].policies:
+            assert sha256 in card
