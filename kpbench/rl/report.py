@@ -128,7 +128,8 @@ def plot(grouped: dict[tuple[str, str, str], list[dict]], path: str | os.PathLik
         axis.set_title(f"{domain} ({'run' if domain == 'cheetah' else 'walk'}), black background")
         axis.set_xlabel("env steps (millions)")
         axis.grid(alpha=0.3)
-        axis.legend(loc="upper left")
+        if axis.get_legend_handles_labels()[0]:  # a robot with no runs yet has an empty panel
+            axis.legend(loc="upper left")
     axes[0].set_ylabel("evaluation return (10 episodes, deterministic)")
     figure.suptitle("kpbench reference PPO (rsl-rl, the study's Table 1): mean ± std over seeds")
     figure.tight_layout()
