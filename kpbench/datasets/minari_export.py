@@ -122,7 +122,7 @@ def export(
             spec = aligned.env_spec(episodes.task_ids)
             minari.create_dataset_from_buffers(
                 dataset_id=dataset_id,
-                buffer=list(_buffers(episodes, progress)),
+                buffer=_buffers(episodes, progress),  # one episode in memory at a time: Minari iterates
                 env=spec,
                 eval_env=spec,
                 observation_space=episodes.env.observation_space,
