@@ -110,31 +110,49 @@ def table(grouped: dict[tuple[str, str, str], list[dict]]) -> str:
 
 
 def plot(grouped: dict[tuple[str, str, str], list[dict]], path: str | os.PathLike) -> None:
-    """Writes the learning curves of ``grouped`` runs (mean and band over seeds) to ``path``."""
+    """Writes the learning curves of ``grouped`` runs to ``path``: one panel per robot (rows) and
+    observation family (columns), the mean over seeds with a ±1 std band; every panel but joints'
+    has the joints curve (dashed) that the study compares with, and the confidence panels the
+    plain learned-kp curve (dotted) too."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    figure, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
-    for axis, domain in zip(axes, ("cheetah", "walker")):
-        for observation in OBSERVATIONS:
+    domains = ("cheetah", "walker")
+    families = [o for o in OBSERVATIONS if any((d, o, "black") in grouped for d in domains)] or ["joints"]
+    figure, axes = plt.subplots(
+        len(domains), len(families), figsize=(3.6 * len(families), 6.4), sharey="row", squeeze=False
+    )
+    for row, domain in enumerate(domains):
+        for column, observation in enumerate(families):
+            axis = axes[row][column]
             runs = grouped.get((domain, observation, "black"))
-            if not runs:
-                continue
-            steps, mean, std = _curve(runs)
-            line = axis.plot(steps / 1e6, mean, label=f"{observation} ({len(runs)} seeds)")[0]
-            axis.fill_between(steps / 1e6, mean - std, mean + std, color=line.get_color(), alpha=0.2)
-        axis.set_title(f"{domain} ({'run' if domain == 'cheetah' else 'walk'}), black background")
-        axis.set_xlabel("env steps (millions)")
-        axis.grid(alpha=0.3)
-        if axis.get_legend_handles_labels()[0]:  # a robot with no runs yet has an empty panel
-            axis.legend(loc="upper left")
-    axes[0].set_ylabel("evaluation return (10 episodes, deterministic)")
-    figure.suptitle("kpbench reference PPO (rsl-rl, the study's Table 1): mean ± std over seeds")
+            # the curves this family is compared with: joints, and plain learned-kp for confidence
+            for reference, style in (("joints", "--"), ("learned-kp", ":")):
+                others = grouped.get((domain, reference, "black"))
+                if others and observation != reference and (reference == "joints" or "+" in observation):
+                    steps, mean, _ = _curve(others)
+                    axis.plot(steps / 1e6, mean, color="0.45", linestyle=style, label=reference)
+            if runs:
+                steps, mean, std = _curve(runs)
+                line = axis.plot(steps / 1e6, mean, label=f"{run_name(runs[0]['task'])} ({len(runs)} seeds)")[0]
+                axis.fill_between(steps / 1e6, mean - std, mean + std, color=line.get_color(), alpha=0.2)
+            axis.set_title(f"{domain} ({'run' if domain == 'cheetah' else 'walk'}): {observation}", fontsize=10)
+            axis.grid(alpha=0.3)
+            if axis.get_legend_handles_labels()[0]:  # a panel with no runs yet stays empty
+                axis.legend(loc="upper left", fontsize=8)
+            if row == len(domains) - 1:
+                axis.set_xlabel("env steps (millions)")
+        axes[row][0].set_ylabel("evaluation return")
+    figure.suptitle(
+        "kpbench reference PPO (rsl-rl, the study's Table 1), black background: mean ± std over seeds "
+        "(10 deterministic episodes each)",
+        fontsize=10,
+    )
     figure.tight_layout()
     with atomic_path(path) as temporary:
-        figure.savefig(temporary, dpi=120)
+        figure.savefig(temporary, dpi=110)
     plt.close(figure)
 
 
