@@ -122,10 +122,20 @@ def env_options(config: dict[str, Any]) -> dict[str, Any]:
     return {key: config["env"][key] for key in ENV_OPTIONS if key in config["env"]}
 
 
+def _variant(task: dict[str, Any]) -> str:
+    """What a run's [env] options made of its task's observation: ``confidence``, or nothing."""
+    return "confidence" if task.get("include_confidence") else ""
+
+
 def run_name(task: dict[str, Any]) -> str:
-    """The name of a run's results and policy: the task id, and ``-confidence`` where the
+    """The name of a run's results and policy: the task id, ``-confidence`` appended where the
     learned keypoints' confidences were part of the observation."""
-    return task["id"] + ("-confidence" if task.get("include_confidence") else "")
+    return task["id"] + (f"-{_variant(task)}" if _variant(task) else "")
+
+
+def observation_family(task: dict[str, Any]) -> str:
+    """A run's row and panel: its observation, ``learned-kp+confidence`` for a confidence run."""
+    return task["observation"] + (f"+{_variant(task)}" if _variant(task) else "")
 
 
 def steps_per_update(config: dict[str, Any]) -> int:

@@ -16,7 +16,7 @@ import numpy as np
 
 from kpbench.errors import MissingFileError
 from kpbench.fileio import atomic_path, write_json_atomic
-from kpbench.rl.config import run_name
+from kpbench.rl.config import observation_family, run_name
 
 # The study's Table 2 (Gym's reward scale, 5M steps, 5 seeds) and CleanRL's PPO on dm_control at
 # 1M steps (3 seeds): references, not comparable numbers - the study's scale is not 0-1000.
@@ -30,11 +30,6 @@ STUDY_TABLE_2 = {
 }
 CLEANRL_1M = {"cheetah": "432.6 ± 82.5", "walker": "392.5 ± 56.3"}
 OBSERVATIONS = ("joints", "true-kp", "learned-kp", "learned-kp+confidence")
-
-
-def observation_family(task: dict) -> str:
-    """A result's row: its observation, ``learned-kp+confidence`` where the confidences were in it."""
-    return task["observation"] + ("+confidence" if task.get("include_confidence") else "")
 
 
 def collect(runs: str | os.PathLike, baselines: str | os.PathLike) -> list[Path]:

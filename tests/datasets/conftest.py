@@ -11,6 +11,7 @@ from pathlib import Path
 import h5py
 import pytest
 
+from kpbench import datasets
 from kpbench.datasets import download
 
 
@@ -114,3 +115,21 @@ def isolated_cache(tmp_path, monkeypatch):
     monkeypatch.setenv("KPBENCH_HOME", str(tmp_path / "home"))
     monkeypatch.delenv("KPBENCH_DATA_URL", raising=False)
     monkeypatch.setattr(download, "BACKOFF_SECONDS", 0.01)
+
+
+POLICY = "policy:baselines/policies/walker-joints-v0-seed0.onnx@0.1"
+ACTIONS = datasets.Plan("walker-joints", 84, ("random", POLICY), seed=5, episode_steps=21)
+
+
+@pytest.fixture(scope="session")
+def action_dataset(tmp_path_factory):
+    """84 frames of walker-joints in 4 episodes of 20 steps: random actions and a reference policy."""
+    return datasets.collect(ACTIONS, tmp_path_factory.mktemp("episodes") / "actions.h5", progress=False)
+
+
+@pytest.fixture(scope="module")
+def episodes(action_dataset):
+    """``action_dataset``'s episodes with all four observations."""
+    loaded = datasets.load(action_dataset, split="all", kind="episodes")
+    yield loaded
+    loaded.close()

@@ -7,12 +7,11 @@ import sys
 from pathlib import Path
 
 from kpbench import datasets
-from tests.datasets.test_episodes import action_dataset  # noqa: F401  (fixture)
 
 SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "behaviour_cloning.py"
 
 
-def test_it_fits_and_evaluates_on_the_task_of_the_observations(action_dataset, tmp_path):  # noqa: F811
+def test_it_fits_and_evaluates_on_the_task_of_the_observations(action_dataset, tmp_path):
     report = tmp_path / "bc.json"
     args = ["--dataset", str(action_dataset), "--epochs", "2", "--episodes", "2", "--json", str(report)]
     done = subprocess.run([sys.executable, str(SCRIPT), *args], capture_output=True, text=True, timeout=600)

@@ -8,21 +8,7 @@ import kpbench
 from kpbench import datasets
 from kpbench.datasets import episodes as episodes_module
 from kpbench.errors import InvalidArgumentError
-
-POLICY = "policy:baselines/policies/walker-joints-v0-seed0.onnx@0.1"
-ACTIONS = datasets.Plan("walker-joints", 84, ("random", POLICY), seed=5, episode_steps=21)
-
-
-@pytest.fixture(scope="module")
-def action_dataset(tmp_path_factory):
-    return datasets.collect(ACTIONS, tmp_path_factory.mktemp("episodes") / "actions.h5", progress=False)
-
-
-@pytest.fixture(scope="module")
-def episodes(action_dataset):
-    loaded = datasets.load(action_dataset, split="all", kind="episodes")
-    yield loaded
-    loaded.close()
+from tests.datasets.conftest import POLICY
 
 
 @pytest.fixture(scope="module")

@@ -11,7 +11,6 @@ from kpbench import datasets
 from kpbench.cli import main
 from kpbench.datasets import minari_export
 from kpbench.errors import InvalidArgumentError, WriteError
-from tests.datasets.test_episodes import action_dataset, episodes  # noqa: F401  (fixtures)
 
 minari = pytest.importorskip("minari")
 
@@ -23,7 +22,7 @@ def minari_root(tmp_path, monkeypatch):
     return root
 
 
-def test_minari_reads_every_step_of_every_episode_unchanged(episodes, minari_root):  # noqa: F811
+def test_minari_reads_every_step_of_every_episode_unchanged(episodes, minari_root):
     path = minari_export.export(episodes, "kpbench/walker-test/actions-v0", progress=False)
     assert path == minari_root / "kpbench/walker-test/actions-v0"
     dataset = minari.load_dataset("kpbench/walker-test/actions-v0")
@@ -47,7 +46,7 @@ def test_minari_reads_every_step_of_every_episode_unchanged(episodes, minari_roo
         env.close()
 
 
-def test_minari_show_describes_it(episodes, minari_root):  # noqa: F811
+def test_minari_show_describes_it(episodes, minari_root):
     minari_export.export(episodes, "kpbench/shown-v0", progress=False)
     shown = subprocess.run(
         [os.path.join(os.path.dirname(sys.executable), "minari"), "show", "kpbench/shown-v0"],
@@ -60,7 +59,7 @@ def test_minari_show_describes_it(episodes, minari_root):  # noqa: F811
     assert "kpbench.aligned:AlignedEnv" in shown.stdout and "Total Episodes" in shown.stdout
 
 
-def test_the_cli_exports_the_observations_asked_for(action_dataset, minari_root, capsys):  # noqa: F811
+def test_the_cli_exports_the_observations_asked_for(action_dataset, minari_root, capsys):
     assert (
         main(
             ["data", "export", str(action_dataset), "--minari", "kpbench/two-v0", "--observations", "joints", "pixels"]
@@ -75,7 +74,7 @@ def test_the_cli_exports_the_observations_asked_for(action_dataset, minari_root,
     assert "exists" in error and len(error.strip().splitlines()) == 1
 
 
-def test_a_failed_export_leaves_nothing(episodes, minari_root, monkeypatch):  # noqa: F811
+def test_a_failed_export_leaves_nothing(episodes, minari_root, monkeypatch):
     def broken(dataset, episodes):
         raise WriteError("checked and found wanting")
 
@@ -86,7 +85,7 @@ def test_a_failed_export_leaves_nothing(episodes, minari_root, monkeypatch):  # 
     assert [p.name for p in minari_root.iterdir() if p.name.startswith(".")] == []
 
 
-def test_bad_ids_and_formats_are_named(episodes, minari_root):  # noqa: F811
+def test_bad_ids_and_formats_are_named(episodes, minari_root):
     with pytest.raises(InvalidArgumentError, match="--data-format"):
         minari_export.export(episodes, "kpbench/fmt-v0", data_format="csv", progress=False)
     with pytest.raises(InvalidArgumentError, match="dataset id"):

@@ -10,17 +10,17 @@ from kpbench import datasets
 from kpbench.cli import main
 from kpbench.datasets import catalogue, publishing
 from kpbench.errors import InvalidArgumentError
-from tests.datasets.test_episodes import POLICY, action_dataset  # noqa: F401  (fixture)
+from tests.datasets.conftest import POLICY
 
 
 @pytest.fixture
-def folder(tmp_path, action_dataset):  # noqa: F811
+def folder(tmp_path, action_dataset):
     out = tmp_path / "site"
     assert main(["data", "publish", str(action_dataset), "--out", str(out), "--url-base", out.as_uri()]) == 0
     return out
 
 
-def test_the_folder_holds_the_files_their_sums_cards_and_catalogue(folder, action_dataset):  # noqa: F811
+def test_the_folder_holds_the_files_their_sums_cards_and_catalogue(folder, action_dataset):
     assert sorted(p.name for p in folder.iterdir()) == ["SHA256SUMS", "actions.h5", "actions.md", "catalogue.json"]
     (line,) = (folder / "SHA256SUMS").read_text().splitlines()
     digest, name = line.split("  ")
@@ -51,7 +51,7 @@ def test_the_catalogue_downloads_from_the_published_urls_and_verifies(folder, tm
     assert not path.exists()
 
 
-def test_a_folder_in_use_and_bad_urls_are_refused(folder, action_dataset, tmp_path, capsys):  # noqa: F811
+def test_a_folder_in_use_and_bad_urls_are_refused(folder, action_dataset, tmp_path, capsys):
     assert main(["data", "publish", str(action_dataset), "--out", str(folder)]) != 0
     assert "not an empty folder" in capsys.readouterr().err
     with pytest.raises(InvalidArgumentError, match="--url-base"):
@@ -82,7 +82,7 @@ def test_a_policy_that_changed_is_refused_before_a_local_collection(tmp_path):
         entry.check_policies()
 
 
-def test_publish_without_out_still_prints_one_entry(action_dataset, capsys):  # noqa: F811
+def test_publish_without_out_still_prints_one_entry(action_dataset, capsys):
     assert main(["data", "publish", str(action_dataset)]) == 0
     entry = json.loads(capsys.readouterr().out)
     assert entry["returns"]["episodes"] == 4 and len(entry["policies"]) == 1
