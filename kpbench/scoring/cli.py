@@ -26,14 +26,15 @@ def run(
     episodes: int = 10,
     reps: int | None = None,
     submissions: str | None = None,
+    reuse: bool = True,
 ) -> None:
     """Scores ``files`` (default: every JSON in ``submissions``, default ``leaderboard/submissions``)
     into the board at ``out`` (default: the folder above ``submissions``). Given ``files`` and no
     ``out``, only checks them: prints their tables and writes nothing, so checking a file never
     replaces the published board. References are the files ``references.json`` above
     ``submissions`` lists; verification marks are read from that folder and from ``out``;
-    ``verify`` re-runs the policies and writes the marks to ``out`` (to a temporary folder when
-    only checking)."""
+    ``verify`` re-runs the policies (those of results verified already, unchanged, only without
+    ``reuse``) and writes the marks to ``out`` (to a temporary folder when only checking)."""
     from kpbench.scoring import board, render
     from kpbench.scoring import verify as verification
     from kpbench.scoring.metrics import BOOTSTRAP_REPS
@@ -53,7 +54,9 @@ def run(
     marks = verification.load_marks([folder.parent] if check_only else [folder.parent, out_dir])
     marks_dir = tempfile.TemporaryDirectory() if verify and check_only else contextlib.nullcontext(out_dir)
     with marks_dir as where_marks_go:
-        cache = verification.verify(accepted, Path(where_marks_go), episodes, marks=marks) if verify else marks
+        cache = (
+            verification.verify(accepted, Path(where_marks_go), episodes, marks=marks, reuse=reuse) if verify else marks
+        )
     scored = board.score(
         accepted, verification.statuses(cache, accepted), reps=BOOTSTRAP_REPS if reps is None else reps
     )
@@ -75,7 +78,7 @@ def run(
 
 
 def _score(args: argparse.Namespace) -> None:
-    run(args.files, args.out, args.verify, args.episodes, args.reps, args.submissions)
+    run(args.files, args.out, args.verify, args.episodes, args.reps, args.submissions, not args.rerun_all)
 
 
 def _reference(args: argparse.Namespace) -> None:
@@ -114,6 +117,12 @@ def add_commands(commands) -> None:
         "with FILES, nothing is written unless --out is given)",
     )
     p.add_argument("--verify", action="store_true", help="re-run submitted ONNX policies on held-out seeds")
+    p.add_argument(
+        "--rerun-all",
+        action="store_true",
+        help="with --verify, re-run every result, also those verified before with the same seeds, claims "
+        "and policy files (by default they keep their marks: the re-run is deterministic)",
+    )
     p.add_argument(
         "--episodes",
         type=int,

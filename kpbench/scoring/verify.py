@@ -11,6 +11,11 @@ a worker with time and memory limits (``sandbox``): a failure is that seed's rea
 results are still verified. Outcomes are kept in ``verification.json`` beside the leaderboard,
 written after each result, keyed by the submission file's sha256 and recording each policy
 file's sha256: a mark is shown only while the file and every policy it names are unchanged.
+
+A result that was verified before under the same rule, with the same seeds, claims and policy
+files (by sha256), keeps its mark without a re-run (``reusable``), even when other results of its
+file changed: the re-run is deterministic (fixed held-out seeds, deterministic policies), so it
+would repeat the same episodes. ``reuse=False`` re-runs everything.
 """
 
 from __future__ import annotations
@@ -98,6 +103,34 @@ def load_marks(folders: list[Path]) -> dict:
     return marks
 
 
+def rule_constants(episodes: int) -> dict:
+    """What a re-run's outcome depends on besides the policies and claims: recorded with it."""
+    constants = {"first_episodes": episodes, "max_episodes": rule.MAX_EPISODES, "target_se": rule.TARGET_SE}
+    return constants | {"k": rule.K, "floor": rule.FLOOR, "cap": rule.CAP, "claim_episodes": rule.CLAIM_EPISODES}
+
+
+def reusable(cache: dict, submission: Submission, task_id: str, constants: dict) -> tuple[str, dict] | None:
+    """(sha256 of the file it was recorded for, record) of a verified outcome in ``cache`` for
+    ``task_id`` under ``constants``, from held-out seed ``VERIFY_SEED``, whose seeds, claims and
+    policy digests are exactly those of ``submission``'s result now; None if there is none."""
+    wanted = []
+    for entry in submission.data["results"][task_id]["seeds"]:
+        if "policy" not in entry:
+            return None
+        digest = policies.policy_sha256(submission.path, entry["policy"], submission.is_reference)
+        if digest is None:
+            return None
+        wanted.append((entry["seed"], entry["return"], digest))
+    for sha, recorded in cache.items():
+        record = recorded.get("results", {}).get(task_id, {})
+        if record.get("status") != VERIFIED or record.get("rule") != constants or record.get("seed") != VERIFY_SEED:
+            continue
+        found = [(d.get("seed"), d.get("claimed"), d.get("policy_sha256")) for d in record.get("details", [])]
+        if found == wanted:
+            return sha, record
+    return None
+
+
 def verify(
     submissions: list[Submission],
     out: Path,
@@ -105,19 +138,26 @@ def verify(
     log=print,
     marks: dict | None = None,
     limits: sandbox.Limits = sandbox.DEFAULT_LIMITS,
+    reuse: bool = True,
 ) -> dict:
-    """Re-runs every result with policies (starting with ``episodes`` episodes each); returns the
-    updated marks (``marks``, default ``out``'s), written to ``out`` after each result so that
-    an interrupted run keeps the results it finished."""
+    """Re-runs every result with policies (starting with ``episodes`` episodes each), except,
+    with ``reuse``, those ``reusable`` finds verified already; returns the updated marks
+    (``marks``, default ``out``'s), written to ``out`` after each result so that an interrupted
+    run keeps the results it finished."""
     cache = dict(load_cache(out) if marks is None else marks)
-    constants = {"first_episodes": episodes, "max_episodes": rule.MAX_EPISODES, "target_se": rule.TARGET_SE}
-    constants |= {"k": rule.K, "floor": rule.FLOOR, "cap": rule.CAP, "claim_episodes": rule.CLAIM_EPISODES}
+    constants = rule_constants(episodes)
     for submission in submissions:
-        # an edited file's old marks can never apply again: drop them
+        earlier = dict(cache)
+        # an edited file's old marks can never apply again as a whole: drop them
         cache = {sha: entry for sha, entry in cache.items() if entry["file"] != submission.path.name}
         record: dict = {}
         cache[submission.sha256] = {"file": submission.path.name, "results": record}
         for task_id in submission.data["results"]:
+            found = reusable(earlier, submission, task_id, constants) if reuse else None
+            if found is not None:
+                record[task_id] = {**found[1], "reused_from": found[0]}
+                log(f"verify {submission.path.name} {task_id}: {VERIFIED} (unchanged since it was re-run)")
+                continue
             status, details = verify_result(submission, task_id, episodes, limits)
             record[task_id] = {"status": status, "details": details, "seed": VERIFY_SEED, "rule": constants}
             write_json_atomic(out / VERIFICATION_FILE, cache, sort_keys=True)

@@ -126,3 +126,41 @@ def test_each_finished_result_is_kept_when_verification_is_interrupted(write, tm
     assert list(saved) == [accepted[0].sha256] and saved[accepted[0].sha256]["results"][TASK]["status"].startswith(
         "failed: seed 0: "
     )
+
+
+def test_an_unchanged_result_keeps_its_mark_when_its_file_changes_and_a_changed_one_is_re_run(write, tmp_path, reached):
+    ship(tmp_path, "policy.onnx", onnx_models.linear(0.1))
+    data = _with_policies("X", [reached] * 3)
+    path = write("x.json", data)
+    (first,), _ = board.load([path])
+    assert verify.statuses(verify.verify([first], tmp_path, EPISODES, log=_quiet, limits=QUICK), [first])[
+        first.sha256
+    ] == {TASK: "verified"}
+    # the file gains a result; no re-run can finish in 0 s, so only a result that kept its mark
+    # without a re-run can still be verified
+    data["results"]["walker-joints-v0"] = json.loads(json.dumps(data["results"][TASK]))
+    path.write_text(json.dumps(data))
+    (edited,), _ = board.load([path])
+    none = sandbox.Limits(startup_seconds=0, seconds_per_episode=0, memory_bytes=4 << 30)
+    lines = []
+    cache = verify.verify([edited], tmp_path, EPISODES, log=lines.append, limits=none)
+    status = verify.statuses(cache, [edited])[edited.sha256]
+    assert status[TASK] == "verified" and cache[edited.sha256]["results"][TASK]["reused_from"] == first.sha256
+    assert status["walker-joints-v0"].startswith("failed: seed 0: the policy ran past the 0 s limit")
+    assert lines == [
+        f"verify x.json {TASK}: verified (unchanged since it was re-run)",
+        f"verify x.json walker-joints-v0: {status['walker-joints-v0']}",
+    ]
+    assert [entry["file"] for entry in verify.load_cache(tmp_path).values()] == ["x.json"]
+    # a changed claim, policy file or rule, or reuse=False, re-runs the result
+    data["results"][TASK]["seeds"][1]["return"] += 1.0
+    path.write_text(json.dumps(data))
+    (claimed,), _ = board.load([path])
+    assert verify.reusable(cache, claimed, TASK, verify.rule_constants(EPISODES)) is None
+    ship(tmp_path, "policy.onnx", onnx_models.linear(0.2))
+    assert verify.reusable(cache, edited, TASK, verify.rule_constants(EPISODES)) is None
+    ship(tmp_path, "policy.onnx", onnx_models.linear(0.1))
+    assert verify.reusable(cache, edited, TASK, verify.rule_constants(EPISODES))[0] == edited.sha256
+    assert verify.reusable(cache, edited, TASK, verify.rule_constants(EPISODES + 1)) is None
+    again = verify.verify([edited], tmp_path, EPISODES, log=_quiet, limits=none, reuse=False)
+    assert verify.statuses(again, [edited])[edited.sha256][TASK].startswith("failed: seed 0: the policy ran past")
