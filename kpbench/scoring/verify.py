@@ -147,7 +147,7 @@ def verify(
     cache = dict(load_cache(out) if marks is None else marks)
     constants = rule_constants(episodes)
     for submission in submissions:
-        earlier = dict(cache)
+        earlier = cache  # rebound below, never changed: where unchanged results find their marks
         # an edited file's old marks can never apply again as a whole: drop them
         cache = {sha: entry for sha, entry in cache.items() if entry["file"] != submission.path.name}
         record: dict = {}
@@ -156,10 +156,10 @@ def verify(
             found = reusable(earlier, submission, task_id, constants) if reuse else None
             if found is not None:
                 record[task_id] = {**found[1], "reused_from": found[0]}
-                log(f"verify {submission.path.name} {task_id}: {VERIFIED} (unchanged since it was re-run)")
-                continue
-            status, details = verify_result(submission, task_id, episodes, limits)
-            record[task_id] = {"status": status, "details": details, "seed": VERIFY_SEED, "rule": constants}
+                status = f"{VERIFIED} (unchanged since it was re-run)"
+            else:
+                status, details = verify_result(submission, task_id, episodes, limits)
+                record[task_id] = {"status": status, "details": details, "seed": VERIFY_SEED, "rule": constants}
             write_json_atomic(out / VERIFICATION_FILE, cache, sort_keys=True)
             log(f"verify {submission.path.name} {task_id}: {status}")
     write_json_atomic(out / VERIFICATION_FILE, cache, sort_keys=True)
