@@ -45,7 +45,13 @@ def collect(runs: str | os.PathLike, baselines: str | os.PathLike) -> list[Path]
         name = f"{run_name(result['task'])}-seed{result['seed']}"
         with atomic_path(baselines / "policies" / f"{name}.onnx") as temporary:
             shutil.copyfile(result_path.parent / result["policy"], temporary)
-        result = {**result, "policy": f"../policies/{name}.onnx"}
+        kept = []
+        for at in result.get("policies_at", []):  # policy-300k.onnx -> <name>-300k.onnx
+            kept_name = f"{name}-{at['policy'].removeprefix('policy-')}"
+            with atomic_path(baselines / "policies" / kept_name) as temporary:
+                shutil.copyfile(result_path.parent / at["policy"], temporary)
+            kept.append({**at, "policy": f"../policies/{kept_name}"})
+        result = {**result, "policy": f"../policies/{name}.onnx", **({"policies_at": kept} if kept else {})}
         write_json_atomic(baselines / "results" / f"{name}.json", result)
         copied.append(baselines / "results" / f"{name}.json")
     return copied

@@ -75,11 +75,12 @@ def _exit_on_sigterm(signum, frame) -> None:
 def _train_on_ray_node(run: Run, steps: int, config_file: str | None, overrides: dict) -> dict[str, bytes]:
     with tempfile.TemporaryDirectory(prefix="kpbench-run-") as scratch:
         _train_one(run, steps, scratch, config_file, overrides)
-        return {name: (Path(scratch) / name).read_bytes() for name in RETURNED_FILES}
+        kept = sorted(path.name for path in Path(scratch).glob("policy-*.onnx"))  # policies at shorter budgets
+        return {name: (Path(scratch) / name).read_bytes() for name in (*kept, *RETURNED_FILES)}
 
 
 def _write_run(folder: Path, files: dict[str, bytes]) -> None:
-    for name in RETURNED_FILES:  # result.json last: its presence marks the run finished
+    for name in sorted(files, key=lambda name: name == RESULT):  # result.json last: it marks the run finished
         with atomic_path(folder / name) as temporary:
             temporary.write_bytes(files[name])
 

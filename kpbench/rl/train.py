@@ -8,6 +8,8 @@ A run's folder holds:
 - ``checkpoint.pt``: models, optimizer and evaluations so far, read back with ``weights_only=True``
   (an interrupted run resumes from it; its episodes restart);
 - ``policy.onnx``: the final actor with its observation normalizer (``kpbench evaluate`` runs it);
+- ``policy-300k.onnx``: the actor at each leaderboard budget the run passes on its way (a 1M run's
+  at 300k), so that its entry at that budget can be verified too (``result.json``'s ``policies_at``);
 - ``result.json``, written last: the run's summary. A folder with it is a finished run.
 
 Evaluation: every ``evaluation.every_steps`` env steps and at the end, ``evaluation.episodes``
@@ -41,12 +43,19 @@ from kpbench.rl.evaluate import EVALUATION_SEED, MAX_TRAINING_SEED, TRAINING_SEE
 from kpbench.rl.policy import export_onnx
 from kpbench.rl.timed_update import TimedUpdate
 from kpbench.rl.vecenv import OBSERVATION_GROUP, RslRlVecEnv, observation_group
+from kpbench.scoring.schema import BUDGETS
 from kpbench.vector import make_vec
 from kpbench.version import __version__
 
 RESULT, POLICY, CHECKPOINT, CONFIG = "result.json", "policy.onnx", "checkpoint.pt", "config.json"
 RESULT_SCHEMA = 1
 UNTIMED = {"seconds": 0.0, "update_seconds": 0.0, "parts": 0}  # a checkpoint's timing before any sitting
+KEPT_BUDGETS = tuple(sorted(BUDGETS.values()))  # env steps at which a longer run keeps its policy
+
+
+def budget_policy_name(env_steps: int) -> str:
+    """``policy-300k.onnx``: the file of a run's policy at ``env_steps`` (a kept budget)."""
+    return f"policy-{env_steps // 1000}k.onnx" if env_steps % 1000 == 0 else f"policy-{env_steps}.onnx"
 
 
 def _actor_policy(actor, frame_downsample: int):
@@ -134,6 +143,8 @@ def train(
             evaluation["train_return"] = float(np.mean(since_evaluation)) if since_evaluation else None
             since_evaluation.clear()
             state["evaluations"].append(evaluation)
+            if evaluation["env_steps"] in KEPT_BUDGETS and done < iterations:
+                _export(runner, out / budget_policy_name(evaluation["env_steps"]), env, seed, evaluation["env_steps"])
             writer.add_scalar("Eval/mean_return", evaluation["mean"], evaluation["env_steps"])
             writer.flush()
             timed = {
@@ -160,18 +171,16 @@ def train(
     seconds = state["seconds"] + time.perf_counter() - began
     update_seconds = state["update_seconds"] + update.seconds
     trained_steps = (done - state["timed_from"]) * per_update
-    policy_path = export_onnx(
-        runner.alg.get_policy(),
-        out / POLICY,
+    policy_path = _export(runner, out / POLICY, env, seed, done * per_update)
+    policies_at = [
         {
-            "task": env.task_spec.describe(),
-            "seed": seed,
-            "env_steps": done * per_update,
-            "kpbench": __version__,
-            "software": software.versions(),
-        },
-        frames=(env.envs.single_observation_space.shape, frame_downsample),
-    )
+            "env_steps": steps,
+            "policy": budget_policy_name(steps),
+            "policy_sha256": file_sha256(out / budget_policy_name(steps)),
+        }
+        for steps in KEPT_BUDGETS
+        if steps < done * per_update and (out / budget_policy_name(steps)).is_file()
+    ]
     heldout = _heldout_evaluation(env.task_spec, runner, config, options, frame_downsample)
     result = {
         "schema": RESULT_SCHEMA,
@@ -183,6 +192,7 @@ def train(
         **({"heldout": heldout} if heldout else {}),
         "policy": POLICY,
         "policy_sha256": file_sha256(policy_path),
+        **({"policies_at": policies_at} if policies_at else {}),
         "timing": {
             "seconds": round(seconds, 3),
             "env_steps_per_second": round(trained_steps / seconds, 1) if trained_steps else None,
@@ -197,6 +207,18 @@ def train(
     }
     write_json_atomic(out / RESULT, result)
     return result
+
+
+def _export(runner, path: Path, env: RslRlVecEnv, seed: int, env_steps: int) -> Path:
+    metadata = {
+        "task": env.task_spec.describe(),
+        "seed": seed,
+        "env_steps": env_steps,
+        "kpbench": __version__,
+        "software": software.versions(),
+    }
+    frames = (env.envs.single_observation_space.shape, env.frame_downsample)
+    return export_onnx(runner.alg.get_policy(), path, metadata, frames=frames)
 
 
 def _heldout_evaluation(task, runner, config: dict, options: dict, frame_downsample: int) -> dict[str, Any] | None:

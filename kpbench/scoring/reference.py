@@ -3,8 +3,9 @@
 By default each task at its final budget, with the ONNX policies (so it can be verified). With
 ``budget``, the tasks whose runs went further, taken at their evaluation at ``budget`` env steps:
 with a fixed learning rate and nothing else tied to the run length, a 1M-step run's policy at 300k
-is what a 300k-step run with the same seed would have produced. These have no policies (only
-final ones are kept), and let shorter-budget entries be compared with PPO at their own budget.
+is what a 300k-step run with the same seed would have produced. They carry the policy the run
+kept at that budget (``policies_at``) where it kept one, and let shorter-budget entries be
+compared with PPO at their own budget.
 
 The board takes a file as a reference only if ``leaderboard/references.json`` lists its name and
 sha256 (``board.load``); ``submission`` records what it writes there when given the listing."""
@@ -90,9 +91,10 @@ def submission(
             entry["curve"] = [
                 [e["env_steps"], round(e["mean"], 3)] for e in r["evaluations"] if e["env_steps"] <= steps
             ]
-            if steps == r["env_steps"]:
-                policy = (r["_path"].parent / r["policy"]).resolve()
-                entry["policy"] = os.path.relpath(policy, out.parent.resolve())
+            kept = {at["env_steps"]: at["policy"] for at in r.get("policies_at", [])}
+            policy = r["policy"] if steps == r["env_steps"] else kept.get(steps)
+            if policy is not None:
+                entry["policy"] = os.path.relpath((r["_path"].parent / policy).resolve(), out.parent.resolve())
             seeds.append(entry)
         if len(seeds) >= MIN_SEEDS:  # a task still short of seeds waits for its runs
             entries[task_id] = {"env_steps": steps, "seeds": seeds}

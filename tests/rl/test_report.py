@@ -26,6 +26,23 @@ def test_collect_copies_finished_runs_and_report_plots_and_tabulates_them(tiny_r
     assert table in written and "Generalization" not in written  # no textured runs, no such table
 
 
+def test_collect_copies_the_policies_a_run_kept_at_shorter_budgets(tiny_run, tmp_path):
+    out, _ = tiny_run
+    folder = tmp_path / "sweep" / "cheetah-joints-v0" / "seed1"
+    shutil.copytree(out, folder, ignore=shutil.ignore_patterns("rsl_rl", "checkpoint.pt"))
+    (folder / "policy-32.onnx").write_bytes(b"the policy at 32 steps")
+    data = json.loads((folder / "result.json").read_text())
+    kept = {"env_steps": 32, "policy": "policy-32.onnx", "policy_sha256": "0" * 64}
+    (folder / "result.json").write_text(json.dumps({**data, "policies_at": [kept]}))
+    [copied] = collect(tmp_path / "sweep", tmp_path / "baselines")
+    assert json.loads(copied.read_text())["policies_at"] == [
+        {**kept, "policy": "../policies/cheetah-joints-v0-seed1-32.onnx"}
+    ]
+    assert (
+        tmp_path / "baselines" / "policies" / "cheetah-joints-v0-seed1-32.onnx"
+    ).read_bytes() == b"the policy at 32 steps"
+
+
 def test_report_counts_only_the_newest_version_of_a_task(tiny_run, tmp_path):
     _, result = tiny_run
     results = tmp_path / "results"

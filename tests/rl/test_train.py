@@ -10,7 +10,7 @@ from tensordict import TensorDict
 from kpbench import software
 from kpbench.cli import main
 from kpbench.errors import KpbenchError
-from kpbench.fileio import load_torch_state
+from kpbench.fileio import file_sha256, load_torch_state
 from kpbench.rl import config
 from kpbench.rl.policy import OnnxPolicy, exportable_actor
 from kpbench.rl.train import train
@@ -102,6 +102,22 @@ def test_an_interrupted_run_resumes_from_its_checkpoint(tiny_run, tmp_path):
     assert timing["parts"] == 2 and timing["seconds"] > first["seconds"] > 0  # both sittings timed
     assert timing["update_seconds"] > first["update_seconds"] > 0
     assert timing["env_steps_per_second"] == pytest.approx(96 / timing["seconds"], rel=0.01)
+
+
+def test_a_longer_run_keeps_its_policy_at_each_shorter_budget_as_a_run_of_that_length_makes_it(tmp_path, monkeypatch):
+    from kpbench.rl import train as training
+
+    monkeypatch.setattr(training, "KEPT_BUDGETS", (32, 64, 96))
+    long = train("cheetah-joints", 64, 1, tmp_path / "long", overrides=TINY, progress=False)
+    short = train("cheetah-joints", 32, 1, tmp_path / "short", overrides=TINY, progress=False)
+    assert [at["env_steps"] for at in long["policies_at"]] == [32] and "policies_at" not in short  # none at the end
+    kept = tmp_path / "long" / long["policies_at"][0]["policy"]
+    assert kept.name == "policy-32.onnx" and long["policies_at"][0]["policy_sha256"] == file_sha256(kept)
+    observations = np.random.default_rng(0).normal(0, 3, (16, 17)).astype(np.float32)
+    at_32, final = OnnxPolicy(kept), OnnxPolicy(tmp_path / "long" / "policy.onnx")
+    assert at_32.metadata["env_steps"] == 32 and final.metadata["env_steps"] == 64
+    np.testing.assert_array_equal(at_32(observations), OnnxPolicy(tmp_path / "short" / "policy.onnx")(observations))
+    assert not np.array_equal(at_32(observations), final(observations))
 
 
 class _Payload:
