@@ -12,6 +12,8 @@ from typing import Any
 
 DEFAULT_BACKGROUND = "black"
 GYM_NAMESPACE = "kpbench"
+# The leaderboard's training budgets (its tracks); a training run keeps its policy at each.
+BUDGETS = {"300k": 300_000, "1M": 1_000_000}
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)

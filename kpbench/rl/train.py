@@ -43,7 +43,7 @@ from kpbench.rl.evaluate import EVALUATION_SEED, MAX_TRAINING_SEED, TRAINING_SEE
 from kpbench.rl.policy import export_onnx
 from kpbench.rl.timed_update import TimedUpdate
 from kpbench.rl.vecenv import OBSERVATION_GROUP, RslRlVecEnv, observation_group
-from kpbench.scoring.schema import BUDGETS
+from kpbench.spec import BUDGETS
 from kpbench.vector import make_vec
 from kpbench.version import __version__
 

@@ -37,12 +37,12 @@ from typing import Any
 
 from kpbench import registry
 from kpbench.errors import UnknownTaskError
+from kpbench.spec import BUDGETS
 
 SCHEMA_VERSION = 1
 MIN_SEEDS = 3
 MAX_RETURN = 1000.0
-# Budget tracks: a result goes to the smallest whose limit holds its env steps.
-BUDGETS = {"300k": 300_000, "1M": 1_000_000}
+# Budget tracks (kpbench.spec.BUDGETS): a result goes to the smallest whose limit holds its env steps.
 # Background -> the track family it is scored in; the generalization track scores *-textured-heldout.
 FAMILIES = {"black": "black", "textured": "textured", "textured-heldout": "generalization", "default": "default"}
 MAX_SEEDS = 100
