@@ -50,12 +50,8 @@ from kpbench.version import __version__
 RESULT, POLICY, CHECKPOINT, CONFIG = "result.json", "policy.onnx", "checkpoint.pt", "config.json"
 RESULT_SCHEMA = 1
 UNTIMED = {"seconds": 0.0, "update_seconds": 0.0, "parts": 0}  # a checkpoint's timing before any sitting
-KEPT_BUDGETS = tuple(sorted(BUDGETS.values()))  # env steps at which a longer run keeps its policy
-
-
-def budget_policy_name(env_steps: int) -> str:
-    """``policy-300k.onnx``: the file of a run's policy at ``env_steps`` (a kept budget)."""
-    return f"policy-{env_steps // 1000}k.onnx" if env_steps % 1000 == 0 else f"policy-{env_steps}.onnx"
+# env steps -> the file in which a longer run keeps its policy there: policy-300k.onnx
+KEPT_POLICIES = {steps: f"policy-{name}.onnx" for name, steps in BUDGETS.items()}
 
 
 def _actor_policy(actor, frame_downsample: int):
@@ -143,8 +139,8 @@ def train(
             evaluation["train_return"] = float(np.mean(since_evaluation)) if since_evaluation else None
             since_evaluation.clear()
             state["evaluations"].append(evaluation)
-            if evaluation["env_steps"] in KEPT_BUDGETS and done < iterations:
-                _export(runner, out / budget_policy_name(evaluation["env_steps"]), env, seed, evaluation["env_steps"])
+            if evaluation["env_steps"] in KEPT_POLICIES and done < iterations:
+                _export(runner, out / KEPT_POLICIES[evaluation["env_steps"]], env, seed, evaluation["env_steps"])
             writer.add_scalar("Eval/mean_return", evaluation["mean"], evaluation["env_steps"])
             writer.flush()
             timed = {
@@ -173,13 +169,9 @@ def train(
     trained_steps = (done - state["timed_from"]) * per_update
     policy_path = _export(runner, out / POLICY, env, seed, done * per_update)
     policies_at = [
-        {
-            "env_steps": steps,
-            "policy": budget_policy_name(steps),
-            "policy_sha256": file_sha256(out / budget_policy_name(steps)),
-        }
-        for steps in KEPT_BUDGETS
-        if steps < done * per_update and (out / budget_policy_name(steps)).is_file()
+        {"env_steps": steps, "policy": name, "policy_sha256": file_sha256(out / name)}
+        for steps, name in sorted(KEPT_POLICIES.items())
+        if steps < done * per_update and (out / name).is_file()
     ]
     heldout = _heldout_evaluation(env.task_spec, runner, config, options, frame_downsample)
     result = {

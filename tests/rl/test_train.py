@@ -107,7 +107,7 @@ def test_an_interrupted_run_resumes_from_its_checkpoint(tiny_run, tmp_path):
 def test_a_longer_run_keeps_its_policy_at_each_shorter_budget_as_a_run_of_that_length_makes_it(tmp_path, monkeypatch):
     from kpbench.rl import train as training
 
-    monkeypatch.setattr(training, "KEPT_BUDGETS", (32, 64, 96))
+    monkeypatch.setattr(training, "KEPT_POLICIES", {steps: f"policy-{steps}.onnx" for steps in (32, 64, 96)})
     long = train("cheetah-joints", 64, 1, tmp_path / "long", overrides=TINY, progress=False)
     short = train("cheetah-joints", 32, 1, tmp_path / "short", overrides=TINY, progress=False)
     assert [at["env_steps"] for at in long["policies_at"]] == [32] and "policies_at" not in short  # none at the end
