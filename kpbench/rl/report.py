@@ -136,51 +136,76 @@ def generalization_table(grouped: dict[tuple[str, str, str], list[dict]]) -> str
     return "\n".join([head, "|---|---|---|---|---|---|---|", *lines])
 
 
-def plot(grouped: dict[tuple[str, str, str], list[dict]], path: str | os.PathLike) -> None:
+def plot(grouped: dict[tuple[str, str, str], list[dict]], path: str | os.PathLike) -> dict[str, list[str]]:
     """Writes the learning curves of ``grouped`` runs to ``path``: one panel per robot (rows) and
-    observation family (columns), the mean over seeds with a ±1 std band; every panel but joints'
-    has the joints curve (dashed) that the study compares with, and the confidence panels the
-    plain learned-kp curve (dotted) too."""
+    observation family (columns), the mean over seeds with a ±1 std band, on black and, where
+    trained there, on ``textured`` backgrounds, whose final policies' held-out-texture return is a
+    marker with a ±1 std bar; every panel but joints' has the black joints curve (dashed) that the
+    study compares with, and the confidence panels the plain learned-kp curve (dotted) too. Returns
+    each panel's title and legend labels."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     domains = ("cheetah", "walker")
-    families = [o for o in OBSERVATIONS if any((d, o, "black") in grouped for d in domains)] or ["joints"]
+    legends: dict[str, list[str]] = {}
+    backgrounds = ("black", "textured")
+    families = [o for o in OBSERVATIONS if any((d, o, b) in grouped for d in domains for b in backgrounds)]
+    families = families or ["joints"]
     figure, axes = plt.subplots(
         len(domains), len(families), figsize=(3.6 * len(families), 6.4), sharey="row", squeeze=False
     )
     for row, domain in enumerate(domains):
         for column, observation in enumerate(families):
             axis = axes[row][column]
-            runs = grouped.get((domain, observation, "black"))
             # the curves this family is compared with: joints, and plain learned-kp for confidence
             for reference, style in (("joints", "--"), ("learned-kp", ":")):
                 others = grouped.get((domain, reference, "black"))
                 if others and observation != reference and (reference == "joints" or "+" in observation):
                     steps, mean, _ = _curve(others)
                     axis.plot(steps / 1e6, mean, color="0.45", linestyle=style, label=reference)
-            if runs:
-                steps, mean, std = _curve(runs)
-                line = axis.plot(steps / 1e6, mean, label=f"{run_name(runs[0]['task'])} ({len(runs)} seeds)")[0]
-                axis.fill_between(steps / 1e6, mean - std, mean + std, color=line.get_color(), alpha=0.2)
+            for background in backgrounds:
+                runs = grouped.get((domain, observation, background))
+                if runs:
+                    _plot_runs(axis, runs)
             axis.set_title(f"{domain} ({'run' if domain == 'cheetah' else 'walk'}): {observation}", fontsize=10)
             axis.grid(alpha=0.3)
-            if axis.get_legend_handles_labels()[0]:  # a panel with no runs yet stays empty
+            legends[axis.get_title()] = axis.get_legend_handles_labels()[1]
+            if legends[axis.get_title()]:  # a panel with no runs yet stays empty
                 axis.legend(loc="upper left", fontsize=8)
             if row == len(domains) - 1:
                 axis.set_xlabel("env steps (millions)")
         axes[row][0].set_ylabel("evaluation return")
     figure.suptitle(
-        "kpbench reference PPO (rsl-rl, the study's Table 1), black background: mean ± std over seeds "
-        "(10 deterministic episodes each)",
+        "kpbench reference PPO (rsl-rl, the study's Table 1), black and textured backgrounds: mean ± std "
+        "over seeds (10 deterministic episodes each); marker: the textured runs on held-out textures",
         fontsize=10,
     )
     figure.tight_layout()
     with atomic_path(path) as temporary:
         figure.savefig(temporary, dpi=110)
     plt.close(figure)
+    return legends
+
+
+def _plot_runs(axis, runs: list[dict]) -> None:
+    """One task's curve with its band; for runs with a held-out evaluation, that final return too."""
+    steps, mean, std = _curve(runs)
+    line = axis.plot(steps / 1e6, mean, label=f"{run_name(runs[0]['task'])} ({len(runs)} seeds)")[0]
+    axis.fill_between(steps / 1e6, mean - std, mean + std, color=line.get_color(), alpha=0.2)
+    held = [r["heldout"]["mean"] for r in runs if r.get("heldout")]
+    if len(held) == len(runs):
+        axis.errorbar(
+            [steps[-1] / 1e6],
+            [np.mean(held)],
+            yerr=[np.std(held)],
+            color=line.get_color(),
+            marker="D",
+            capsize=3,
+            linestyle="none",
+            label="  its final policies, held-out textures",
+        )
 
 
 def report(results: str | os.PathLike, out: str | os.PathLike) -> str:

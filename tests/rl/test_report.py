@@ -2,7 +2,7 @@ import json
 import shutil
 
 from kpbench.cli import main
-from kpbench.rl.report import collect, report
+from kpbench.rl.report import collect, load_results, plot, report
 
 
 def test_collect_copies_finished_runs_and_report_plots_and_tabulates_them(tiny_run, tmp_path):
@@ -110,3 +110,21 @@ def test_textured_runs_get_a_generalization_table_and_the_kept_verdicts_are_appe
     assert row in text
     written = (tmp_path / "RESULTS.md").read_text()
     assert row in written and written.rstrip().endswith("held-out textures cost 125 points.")
+
+
+def test_textured_runs_are_drawn_beside_black_ones_with_their_held_out_return(tiny_run, tmp_path):
+    _, result = tiny_run
+    results = tmp_path / "results"
+    results.mkdir()
+    textured = {**result["task"], "id": "cheetah-joints-textured-v0", "background": "textured"}
+    (results / "cheetah-joints-v0-seed0.json").write_text(json.dumps(result))
+    for seed in (0, 1):
+        run = {**result, "task": textured, "seed": seed}
+        if seed == 0:  # a family whose seeds are not all evaluated held out gets no marker
+            run["heldout"] = {"task": "cheetah-joints-textured-heldout-v0", "mean": 1.0}
+        (results / f"cheetah-joints-textured-v0-seed{seed}.json").write_text(json.dumps(run))
+        legends = plot(load_results(results), tmp_path / f"curves{seed}.png")
+        labels = legends["cheetah (run): joints"]
+        assert labels[:2] == ["cheetah-joints-v0 (1 seeds)", f"cheetah-joints-textured-v0 ({seed + 1} seeds)"]
+        assert ("held-out textures" in labels[-1]) == (seed == 0)
+        assert legends["walker (walk): joints"] == []
