@@ -59,9 +59,43 @@ def steal_fraction(before: list[int], after: list[int]) -> float:
     return (after[7] - before[7]) / total if total > 0 else 0.0
 
 
+# Widest first: the SIMD level decides which float kernels torch and MuJoCo's compiler-vectorized
+# loops run, and with them the rounding that makes a seed's training run diverge on another CPU.
+SIMD_LEVELS = ("avx512f", "avx2", "avx", "sse4_2", "neon", "asimd")
+
+
 def machine() -> dict[str, Any]:
-    """What a timing was measured on, for benchmark JSON files: platform, CPU count, Python."""
-    return {"platform": platform.platform(), "cpus": os.cpu_count(), "python": platform.python_version()}
+    """What a timing or a training run was made on: platform, CPU model and its widest SIMD
+    level, CPU count, Python."""
+    model, flags = _cpu_info()
+    simd = next((level for level in SIMD_LEVELS if level in flags), None)
+    return {
+        "platform": platform.platform(),
+        "cpu": model,
+        "simd": simd,
+        "cpus": os.cpu_count(),
+        "python": platform.python_version(),
+    }
+
+
+def _cpu_info() -> tuple[str | None, set[str]]:
+    """The CPU's model name and feature flags from /proc/cpuinfo (Linux); else the platform's
+    processor string and no flags."""
+    model, flags = None, set()
+    try:
+        with open("/proc/cpuinfo") as info:
+            for line in info:
+                key, _, value = line.partition(":")
+                key = key.strip()
+                if key in ("model name", "Model") and model is None:
+                    model = value.strip()
+                elif key in ("flags", "Features") and not flags:
+                    flags = set(value.split())
+                if model and flags:
+                    break
+    except OSError:
+        pass
+    return model or platform.processor() or None, flags
 
 
 def write_report(path: str | os.PathLike, rows: list[dict], **settings: Any) -> Path:

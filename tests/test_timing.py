@@ -1,7 +1,10 @@
 import json
+import os
+import platform
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -51,9 +54,22 @@ def test_the_report_names_machine_and_software_then_settings_then_rows(tmp_path)
     path = timing.write_report(tmp_path / "bench.json", [{"x": 1.5}], seconds_per_config=2.0)
     report = json.loads(path.read_text())
     assert list(report) == ["machine", "software", "seconds_per_config", "rows"]
-    assert report["machine"] == timing.machine() and set(report["machine"]) == {"platform", "cpus", "python"}
+    assert report["machine"] == timing.machine()
+    assert set(report["machine"]) == {"platform", "cpu", "simd", "cpus", "python"}
     assert report["software"] == software.versions() and report["rows"] == [{"x": 1.5}]
     assert [p.name for p in tmp_path.iterdir()] == ["bench.json"]
+
+
+def test_the_machine_names_its_cpu_and_widest_simd_level_so_a_run_can_be_traced():
+    # A seed's training run is repeatable to the bit on the same kind of CPU only (README, Reference PPO).
+    described = timing.machine()
+    assert described["cpus"] == os.cpu_count() and described["python"] == platform.python_version()
+    assert described["simd"] in (*timing.SIMD_LEVELS, None)
+    if Path("/proc/cpuinfo").is_file():
+        cpuinfo = Path("/proc/cpuinfo").read_text()
+        assert described["cpu"] and described["cpu"] in cpuinfo
+        if platform.machine() == "x86_64":  # every x86-64 CPU of the last decade has AVX at least
+            assert described["simd"] in ("avx512f", "avx2", "avx") and described["simd"] in cpuinfo.split()
 
 
 def test_the_module_loads_by_path_without_kpbench_as_the_raw_dm_control_loop_loads_it():
