@@ -59,8 +59,8 @@ def steal_fraction(before: list[int], after: list[int]) -> float:
     return (after[7] - before[7]) / total if total > 0 else 0.0
 
 
-# Widest first: the SIMD level decides which float kernels torch and MuJoCo's compiler-vectorized
-# loops run, and with them the rounding that makes a seed's training run diverge on another CPU.
+# Widest first. torch picks its float kernels by the CPU's SIMD level at run time, and with them
+# the rounding that makes a seed's training run diverge on another kind of CPU.
 SIMD_LEVELS = ("avx512f", "avx2", "avx", "sse4_2", "neon", "asimd")
 
 
