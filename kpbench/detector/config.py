@@ -5,6 +5,7 @@ The architecture, ``DetectorConfig``, lives with the network in ``kpbench.observ
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any
 
 from kpbench import options
@@ -38,6 +39,17 @@ class Recipe:
     black one's do. Both use the re-render (``kpbench.datasets.rerender``), never keypoint labels.
     With a teacher, the equivariance term rotates the teacher's keypoints rather than the
     detector's own. ``init``: start from a trained detector's weights (its config).
+
+    ``coverage`` and ``on_body`` are silhouette priors (kpbench.detector.silhouette): on a black
+    frame the robot is every non-black pixel, so the body's own outline says where keypoints
+    belong without any keypoint label. Reconstruction alone leaves limbs that the decoder can
+    draw from other keypoints' positions without a keypoint of their own (the v2 walker's right
+    leg, the v2 cheetah's toes and head), and parks keypoints off the body where they move
+    rigidly with it. ``coverage`` weighs, over the body's pixels, the squared distance beyond
+    ``coverage_radius`` (in [-1, 1] image units) to the nearest keypoint: every limb gets a
+    keypoint. ``on_body`` weighs, per keypoint, the squared distance beyond half that radius to
+    the nearest body pixel: no keypoint stays off the body. On a textured frame the silhouette
+    comes from the black re-render of its physics state.
     """
 
     equivariance: float = 0.0
@@ -47,8 +59,13 @@ class Recipe:
     teacher: str | None = None
     distill: float = 0.0
     init: str | None = None
+    coverage: float = 0.0
+    on_body: float = 0.0
+    coverage_radius: float = 0.08
 
     def __post_init__(self) -> None:
+        if not all(math.isfinite(w) and w >= 0 for w in (self.coverage, self.on_body, self.coverage_radius)):
+            raise InvalidArgumentError("--coverage, --on-body and --coverage-radius must be finite and >= 0")
         if self.target not in TARGETS:
             raise InvalidArgumentError(f"target {self.target!r} is not one of {TARGETS}")
         if (self.teacher is None) != (self.distill == 0):
@@ -58,6 +75,11 @@ class Recipe:
     def uses_black_renders(self) -> bool:
         """Whether training needs the black re-render of each frame."""
         return self.target == "black" or self.teacher is not None
+
+    @property
+    def uses_silhouette(self) -> bool:
+        """Whether the loss has a silhouette prior."""
+        return self.coverage > 0 or self.on_body > 0
 
     def describe(self) -> dict[str, Any]:
         """For the card: the recipe, with the teacher and start weights by sha256, and the
@@ -113,6 +135,13 @@ class TrainConfig:
     distill: float = option(0.0, help="weight of the distillation loss (with --teacher)")
     init: str | None = option(
         None, help="start from this detector's weights and config (fine-tuning)", metavar="DIR", path=True
+    )
+    coverage: float = option(
+        0.0, help="weight of the silhouette coverage prior: every body pixel near a keypoint (default %(default)s)"
+    )
+    on_body: float = option(0.0, help="weight of the prior that keeps keypoints on the body (default %(default)s)")
+    coverage_radius: float = option(
+        0.08, help="distance in [-1, 1] image units within which a body pixel counts as covered (default %(default)s)"
     )
     seed: int = option(0, help="seed of the weights and the minibatches (default %(default)s)")
     eval_every: int = option(1000, help="steps between evaluations and checkpoints (default %(default)s)")

@@ -22,7 +22,7 @@ from tqdm import tqdm
 
 from kpbench import software
 from kpbench.datasets import rerender, resolve
-from kpbench.detector import evaluate
+from kpbench.detector import evaluate, silhouette
 from kpbench.detector.config import LR_SCHEDULES, Recipe, TrainConfig
 from kpbench.detector.pictures import overlay_grid, reconstruction_grid
 from kpbench.errors import InvalidArgumentError
@@ -67,6 +67,7 @@ def _train(run: TrainConfig, progress: bool) -> dict[str, Any]:
     if start_from is not None:
         detector.load_state_dict(start_from.state_dict())
     black, teacher_keypoints = _black_signals(recipe, path, train_split, progress)
+    masks = _silhouettes(recipe, path, train_split, black)
     optimizer = torch.optim.Adam(detector.parameters(), lr=run.lr)
     rng = np.random.default_rng(run.seed)
     start = 0
@@ -104,6 +105,13 @@ def _train(run: TrainConfig, progress: bool) -> dict[str, Any]:
             loss = loss + recipe.concentration * spread(probabilities, keypoints).mean()
         if recipe.separation > 0:
             loss = loss + recipe.separation * overlap(keypoints, config.sigma).mean()
+        if masks is not None:
+            if recipe.coverage > 0:
+                covered = silhouette.coverage_loss(keypoints, masks[rows], recipe.coverage_radius)
+                loss = loss + recipe.coverage * covered.mean()
+            if recipe.on_body > 0:
+                off = silhouette.off_body_loss(keypoints, masks[rows], recipe.coverage_radius / 2)
+                loss = loss + recipe.on_body * off.mean()
         if recipe.equivariance > 0:  # rotated, a frame's keypoints are the teacher's (or its own) rotated
             anchor = keypoints if teacher_keypoints is None else teacher_keypoints[rows]
             loss = loss + recipe.equivariance * equivariance_loss(detector, batch, anchor)
@@ -157,6 +165,25 @@ def _black_signals(recipe: Recipe, path: Path, split: evaluate.Split, progress: 
         teacher, _ = weights.load(recipe.teacher)
         teacher_keypoints = torch.from_numpy(evaluate.detect(teacher, black)[0])
     return torch.from_numpy(black), teacher_keypoints
+
+
+def _silhouettes(recipe: Recipe, path: Path, split: evaluate.Split, black: torch.Tensor | None):
+    """The (N, cells) body masks of ``split``'s frames where the recipe has a silhouette prior:
+    from the frames themselves on a black dataset, else from their black re-renders."""
+    if not recipe.uses_silhouette:
+        return None
+    from kpbench.datasets.reader import KeypointFrames
+
+    if black is None:
+        background = KeypointFrames(path, "train").info().get("background")
+        if background != "black":
+            raise InvalidArgumentError(
+                f"{path.name}: the silhouette priors read the body from black frames, and its frames are on "
+                f"{background!r}; add --target black (the black re-render) or train on a black dataset"
+            )
+        black = torch.from_numpy(split.frames)
+    chunks = [silhouette.silhouettes(black[i : i + 1024]) for i in range(0, len(black), 1024)]
+    return torch.cat(chunks)
 
 
 def rotate(images: torch.Tensor, angles: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
