@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from kpbench.aligned import OBSERVATIONS
-from kpbench.datasets import catalogue, chunks, download, episodes, schema
+from kpbench.datasets import catalogue, chunks, columns, download, episodes, schema
 from kpbench.datasets.collection import Plan, clean_folder, collect
 from kpbench.datasets.episodes import Episode, Episodes
 from kpbench.datasets.reader import KeypointFrames
@@ -138,7 +138,7 @@ def _verify(path: Path, entry: catalogue.Entry | None, sha256: str | None = None
     """``verify``'s report on ``path``, checked against ``entry`` where one is given (``sha256``:
     the file's, where already known)."""
     with schema.open_checked(path) as file:
-        schema.verify_state(file, path)
+        columns.read(file, path, digest=True)
         info = schema.read_attributes(file)
     chunks.verify_frames(path)
     report = {

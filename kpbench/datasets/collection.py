@@ -22,7 +22,7 @@ import numpy as np
 from tqdm import tqdm
 
 from kpbench import registry, software
-from kpbench.datasets import chunks, schema, sources
+from kpbench.datasets import chunks, columns, schema, sources
 from kpbench.env import make
 from kpbench.errors import InvalidArgumentError
 from kpbench.fileio import atomic_path, process_alive, remove_stale_temporaries
@@ -242,7 +242,7 @@ def _test_episodes(episodes: np.ndarray, source: np.ndarray, seed: int) -> np.nd
 def _verifier(expected_state_sha256: str | None):
     def verify(path: Path) -> None:
         with schema.open_checked(path) as file:
-            schema.verify_state(file, path)
+            columns.read(file, path, digest=True)
             if expected_state_sha256 and file.attrs["state_sha256"] != expected_state_sha256:
                 raise schema.DatasetError(
                     f"{path}: this collection's keypoints and states differ from the catalogue's "

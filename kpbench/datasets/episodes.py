@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from kpbench import aligned, registry
-from kpbench.datasets import schema
+from kpbench.datasets import columns, schema
 from kpbench.datasets.reader import KeypointFrames
 from kpbench.datasets.schema import DatasetError
 from kpbench.errors import InvalidArgumentError
@@ -65,8 +65,9 @@ class Episode:
 
 def episode_returns(path: str | os.PathLike) -> dict[int, float]:
     """Each episode's return, from the rewards alone (no frame is read)."""
-    with schema.open_checked(Path(path)) as file, schema.reading(Path(path)):
-        episode, step, rewards = file["episode"][()], file["step"][()], file["rewards"][()]
+    with schema.open_checked(Path(path)) as file:
+        c = columns.read(file, Path(path))  # episodes numbered 0, 1, ...: bincount stays small
+    episode, step, rewards = c["episode"], c["step"], c["rewards"]
     keep = step > 0  # the reward stored on an episode's first row led to nothing
     totals = np.bincount(episode[keep], weights=rewards[keep].astype(np.float64), minlength=int(episode.max()) + 1)
     return {int(e): float(totals[e]) for e in np.unique(episode)}
@@ -76,8 +77,9 @@ def returns_by_source(path: str | os.PathLike) -> dict[str, list[float]]:
     """The returns of each action source's episodes (random poses have none)."""
     path = Path(path)
     with schema.open_checked(path) as file, schema.reading(path):
-        episode, source = file["episode"][()], file["source"][()]
+        c = columns.read(file, path)
         names = list(schema.read_attributes(file)["sources"])
+    episode, source = c["episode"], c["source"]
     totals = episode_returns(path)
     return {
         name: [totals[e] for e in np.unique(episode[source == index])]
@@ -114,8 +116,8 @@ class Episodes(Sequence[Episode]):
         self.sources = list(info["sources"])
         self.task_ids = aligned.member_ids(info["domain"], info["background"], observations)
         self._env: aligned.AlignedEnv | None = None
-        with schema.open_checked(self.path) as file, schema.reading(self.path):
-            self._columns = {name: file[name][()] for name in schema.FIELDS if name != "frames"}
+        with schema.open_checked(self.path) as file:
+            self._columns = columns.read(file, self.path)
         if split not in (*schema.SPLITS, "all"):
             raise InvalidArgumentError(f"split {split!r} is not one of {[*schema.SPLITS, 'all']}")
         self._bounds = self._episode_bounds(split)
@@ -129,19 +131,16 @@ class Episodes(Sequence[Episode]):
             )
 
     def _episode_bounds(self, split: str) -> list[tuple[int, int]]:
-        episode, step = self._columns["episode"], self._columns["step"]
+        # columns.read has checked that episodes are runs of steps 0, 1, ... numbered in order.
+        episode = self._columns["episode"]
         starts = np.flatnonzero(np.r_[True, episode[1:] != episode[:-1]])
         ends = np.r_[starts[1:], len(episode)]
         bounds = []
         for start, end in zip(starts, ends):
-            if not np.array_equal(step[start:end], np.arange(end - start)) or end - start < 2:
-                raise DatasetError(
-                    f"{self.path}: episode {episode[start]} is not one run of steps 0, 1, ...; {schema.FIX}"
-                )
+            if end - start < 2:
+                raise DatasetError(f"{self.path}: episode {episode[start]} has one frame and no step; {schema.FIX}")
             if split == "all" or self._columns["split"][start] == schema.SPLITS[split]:
                 bounds.append((int(start), int(end)))
-        if len(np.unique(episode)) != len(starts):
-            raise DatasetError(f"{self.path}: an episode's rows are not contiguous; {schema.FIX}")
         return bounds
 
     @property

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from kpbench.datasets import chunks, schema
+from kpbench.datasets import chunks, columns, schema
 from kpbench.datasets.schema import DatasetError
 from kpbench.errors import InvalidArgumentError
 
@@ -39,11 +39,12 @@ class KeypointFrames:
         self.split = split
         with schema.open_checked(self.path) as file, schema.reading(self.path):
             self._info = schema.read_attributes(file)
-            rows = np.arange(file["split"].shape[0])
+            values = columns.read(file, self.path)  # what the rows mean, checked
+            rows = np.arange(len(values["split"]))
             if split != "all":
-                rows = rows[file["split"][()] == schema.SPLITS[split]]
+                rows = rows[values["split"] == schema.SPLITS[split]]
             self.rows = rows
-            self._columns = {name: file[name][()][rows] for name in ITEM_FIELDS}
+            self._columns = {name: values[name][rows] for name in ITEM_FIELDS}
             self._frame_shape = file["frames"].shape[1:]  # the file's own frame size
             self._frame_bytes = math.prod(self._frame_shape)
             self._offsets, self._sizes = chunks.frame_index(file["frames"], self.path)

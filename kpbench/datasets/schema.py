@@ -262,7 +262,11 @@ def read_attributes(file: h5py.File) -> dict[str, Any]:
     info: dict[str, Any] = {}
     for name, value in file.attrs.items():
         if isinstance(value, np.ndarray):
-            value = [v.decode() if isinstance(v, bytes) else v for v in value.tolist()]
+            try:
+                value = [v.decode() if isinstance(v, bytes) else v for v in value.tolist()]
+            except UnicodeDecodeError:
+                problem = f"attribute {name} holds names that are not UTF-8 text"
+                raise DatasetError(f"{file.filename}: {problem}; {FIX}") from None
         elif isinstance(value, np.generic):
             value = value.item()
         if name in JSON_ATTRIBUTES:
@@ -392,13 +396,3 @@ def check(file: h5py.File, path: str | Path) -> None:
         raise DatasetError(f"{path}: fields {wrong} are not of the schema's dtypes")
     file_dims(file, path)
     _check_storage(file, path)
-
-
-def verify_state(file: h5py.File, path: str | Path) -> None:
-    """Recomputes the state digest: catches corruption outside the frames (the frames' own
-    deflate streams carry checksums, which ``chunks.verify_frames`` checks). Returns nothing;
-    raises DatasetError on a mismatch."""
-    with reading(path):
-        arrays = {name: file[name][()] for name in STATE_FIELDS}
-    if state_digest(arrays) != file.attrs["state_sha256"]:
-        raise DatasetError(f"{path}: state digest mismatch: the file is corrupted; collect or download it again")

@@ -1,4 +1,5 @@
-"""A real HTTP server on 127.0.0.1, a private cache for every test, and a way to damage a frame."""
+"""A real HTTP server on 127.0.0.1, a private cache for every test, a way to damage a frame, and
+small synthetic files whose columns can be crafted."""
 
 from __future__ import annotations
 
@@ -9,10 +10,11 @@ import zlib
 from pathlib import Path
 
 import h5py
+import numpy as np
 import pytest
 
 from kpbench import datasets
-from kpbench.datasets import download
+from kpbench.datasets import download, schema
 
 
 def _corrupt_frame(path: Path, row: int) -> None:
@@ -133,3 +135,44 @@ def episodes(action_dataset):
     loaded = datasets.load(action_dataset, split="all", kind="episodes")
     yield loaded
     loaded.close()
+
+
+def write_synthetic(path: Path, dims: schema.Dims, frames: int = 6, **replace: np.ndarray) -> dict[str, np.ndarray]:
+    """A complete file of sizes ``dims`` whose columns mean what they say: two episodes of
+    steps 0, 1, ..., the second one the test split, from source 0 (``random``), with texture
+    ``train-001``; random states and frames. ``replace`` substitutes columns before the state
+    digest is computed, so that a crafted file passes every byte-level check. Returns what the
+    file holds."""
+    rng = np.random.default_rng(0)
+    arrays = {
+        name: rng.integers(0, 250, (frames, *field.row_shape(dims))).astype(field.dtype)
+        for name, field in schema.FIELDS.items()
+    }
+    half = frames // 2
+    arrays.update(
+        episode=(np.arange(frames) >= half).astype(np.int32),
+        step=np.r_[np.arange(half), np.arange(frames - half)].astype(np.int32),
+        split=(np.arange(frames) >= half).astype(np.uint8),
+        source=np.zeros(frames, np.uint8),
+        texture=np.full(frames, b"train-001", "S16"),
+    )
+    arrays.update({name: np.asarray(value, schema.FIELDS[name].dtype) for name, value in replace.items()})
+    attributes = {name: "x" for name in schema.ATTRIBUTES}
+    attributes.update({name: {} for name in schema.JSON_ATTRIBUTES})
+    attributes.update(
+        schema_version=schema.SCHEMA_VERSION,
+        domain="walker",
+        background="black",
+        frames=frames,
+        episodes=2,
+        sources=["random"],
+        keypoint_names=[f"point{i}" for i in range(dims.keypoints)],
+        test_episodes=np.array([1]),
+        plan={"task_id": "x", "frames": frames, "sources": ["random"], "seed": 0, "episode_steps": 3, "shards": 1},
+        state_sha256=schema.state_digest(arrays),
+    )
+    with schema.create(path, frames, dims) as file:
+        for name, array in arrays.items():
+            file[name][...] = array
+        schema.write_attributes(file, attributes)
+    return arrays

@@ -11,6 +11,7 @@ import pytest
 
 from kpbench import cli, datasets, software
 from kpbench.datasets import DatasetError, schema
+from tests.datasets.conftest import write_synthetic
 
 
 def test_layout_and_attributes(small_dataset):
@@ -151,33 +152,9 @@ def test_create_makes_exactly_the_fields_of_the_table(tmp_path):
         assert schema.file_dims(file, "empty.h5") == OTHER_SIZE
 
 
-def _write_synthetic(path: Path, dims: schema.Dims, frames: int = 6) -> dict[str, np.ndarray]:
-    """A complete file of sizes ``dims`` with arbitrary contents; returns what it holds."""
-    rng = np.random.default_rng(0)
-    arrays = {
-        name: rng.integers(0, 250, (frames, *field.row_shape(dims))).astype(field.dtype)
-        for name, field in schema.FIELDS.items()
-    }
-    arrays["split"] = (np.arange(frames) >= frames // 2).astype(np.uint8)
-    attributes = {name: "x" for name in schema.ATTRIBUTES}
-    attributes.update({name: {} for name in schema.JSON_ATTRIBUTES})
-    attributes.update(
-        schema_version=schema.SCHEMA_VERSION,
-        frames=frames,
-        sources=["random"],
-        test_episodes=np.array([1]),
-        state_sha256=schema.state_digest(arrays),
-    )
-    with schema.create(path, frames, dims) as file:
-        for name, array in arrays.items():
-            file[name][...] = array
-        schema.write_attributes(file, attributes)
-    return arrays
-
-
 def test_a_file_of_another_frame_size_reads_and_verifies(tmp_path):
     path = tmp_path / "other-size.h5"
-    arrays = _write_synthetic(path, OTHER_SIZE)
+    arrays = write_synthetic(path, OTHER_SIZE)
     assert datasets.verify(path)["frames"] == 6
     frames = datasets.load(path, split="all", kind="numpy")
     for i in range(len(frames)):
@@ -202,13 +179,13 @@ def test_the_reader_yields_exactly_the_tables_item_fields(small_dataset):
 
 def test_fields_of_disagreeing_sizes_or_other_dtypes_are_refused(tmp_path):
     path = tmp_path / "bad.h5"
-    _write_synthetic(path, OTHER_SIZE)
+    write_synthetic(path, OTHER_SIZE)
     with h5py.File(path, "a") as file:
         del file["keypoints_3d"]
         file["keypoints_3d"] = np.zeros((6, 4, 3), np.float32)  # K 4, where keypoints_2d says 3
     with pytest.raises(DatasetError, match=r"field keypoints_3d has rows of shape \(4, 3\), not \(N, K, 3\)"):
         datasets.verify(path)
-    _write_synthetic(path, OTHER_SIZE)
+    write_synthetic(path, OTHER_SIZE)
     with h5py.File(path, "a") as file:
         del file["qvel"]
         file["qvel"] = np.zeros((6, 4), np.float32)
@@ -277,7 +254,7 @@ def test_a_small_file_declaring_huge_sizes_is_refused_before_any_allocation(tmp_
 )
 def test_a_malformed_file_is_one_dataset_error_that_names_it(tmp_path, damage, message):
     path = tmp_path / "malformed.h5"
-    _write_synthetic(path, OTHER_SIZE)
+    write_synthetic(path, OTHER_SIZE)
     with h5py.File(path, "a") as file:
         damage(file)
     for check in (lambda: datasets.verify(path), lambda: datasets.load(path, kind="numpy")):
@@ -291,7 +268,7 @@ def test_a_flipped_byte_of_a_file_s_metadata_is_a_dataset_error_or_changes_nothi
     naming no file: each of 300 flips outside the frames now gives one DatasetError naming the
     file, or a file that still verifies and reads the same."""
     original = tmp_path / "original.h5"
-    arrays = _write_synthetic(original, OTHER_SIZE)
+    arrays = write_synthetic(original, OTHER_SIZE)
     data = original.read_bytes()
     metadata = np.ones(len(data), bool)
     with h5py.File(original, "r") as file:
