@@ -167,9 +167,10 @@ def verify(path: str | os.PathLike, catalogue_path: str | None = None) -> dict[s
 
 
 def publish(path: str | os.PathLike, urls: tuple[str, ...] = ()) -> dict[str, Any]:
-    """The catalogue entry for a verified file."""
+    """The catalogue entry for a verified file (named after it: the name must be a dataset name)."""
     path = Path(path)
     verify(path)
+    catalogue.check_name(path.stem)
     with schema.open_checked(path) as file:
         info = schema.read_attributes(file)
     plan = info["plan"]

@@ -20,6 +20,19 @@ from kpbench.fileio import file_sha256, write_json_atomic
 
 CATALOGUE = Path(__file__).with_name("catalogue.json")
 _SHA256 = re.compile(r"^[0-9a-f]{64}$")
+# A dataset's name becomes a file name in the cache and the last part of a mirror's URL: letters,
+# digits, '.', '_' and '-', never a separator, never '..' (``../../x`` would leave the cache).
+_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$")
+
+
+def check_name(name: object) -> str:
+    """``name`` where it is a safe dataset name; else DatasetError saying what one is."""
+    if not isinstance(name, str) or not _NAME.match(name) or ".." in name:
+        raise DatasetError(
+            f"{str(name)[:80]!r} is not a dataset name: use letters, digits, '.', '_' and '-' (at most 128, "
+            "starting with a letter or digit, no '..')"
+        )
+    return name
 
 
 @dataclasses.dataclass(frozen=True)
@@ -57,8 +70,10 @@ def cache_dir() -> Path:
 
 
 def cache_path(name: str) -> Path:
-    """Where the cache keeps dataset ``name``."""
-    return cache_dir() / f"{name}.h5"
+    """Where the cache keeps dataset ``name``: always a file directly in ``cache_dir()``, since a
+    name that is not a dataset name (a separator, ``..``) is a DatasetError. Everything ``get``
+    writes or removes is this path or a sibling named after it."""
+    return cache_dir() / f"{check_name(name)}.h5"
 
 
 def _marker(path: Path) -> Path:
@@ -110,6 +125,10 @@ def _entry(raw: object, where: str) -> Entry:
     if not isinstance(raw, dict):
         raise DatasetError(f"{where}: an entry must be an object")
     name = _field(raw, "name", str, where)
+    try:
+        check_name(name)
+    except DatasetError as error:
+        raise DatasetError(f"{where}: field 'name': {error}") from None
     where = f"{where} ({name})"
     collect = _field(raw, "collect", dict, where)
     try:
@@ -171,7 +190,9 @@ def load(path: str | os.PathLike | None = None) -> dict[str, Entry]:
 
 
 def lookup(name: str, catalogue: dict[str, Entry]) -> Entry:
-    """The entry ``name`` of ``catalogue``; an unknown name raises ``DatasetError`` naming the closest."""
+    """The entry ``name`` of ``catalogue``; an unknown name raises ``DatasetError`` naming the
+    closest, one that is no dataset name says what one is."""
+    check_name(name)
     if name not in catalogue:
         import difflib
 

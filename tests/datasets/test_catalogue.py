@@ -1,4 +1,6 @@
 import json
+import os
+import re
 from pathlib import Path
 
 import pytest
@@ -115,3 +117,39 @@ def test_each_offline_dataset_has_its_card_and_the_card_names_its_file():
         assert entries[name].state_sha256 in card and f"{entries[name].mean_return:.2f}"[:-1] in card
         for _, sha256 in entries[name].policies:
             assert sha256 in card
+
+
+def _entry_named(name: str) -> dict:
+    raw = json.loads(catalogue.CATALOGUE.read_text())["datasets"][0]
+    return {**raw, "name": name, "urls": []}
+
+
+@pytest.mark.parametrize("name", ["../../somewhere/results", "a/b", "..", "x..y", ".hidden", "-flag", "", "a b"])
+def test_a_catalogue_entry_whose_name_leaves_the_cache_is_refused_and_nothing_is_touched(tmp_path, name):
+    """An entry named ``../../somewhere/results`` made ``get`` delete the user's file at that
+    path (a cached file that failed verification) and write the download there."""
+    home = Path(os.environ["KPBENCH_HOME"])
+    victim = (home / "datasets" / f"{name}.h5").resolve()
+    if victim.parent != (home / "datasets").resolve():  # the user's own file, outside the cache
+        victim.parent.mkdir(parents=True, exist_ok=True)
+        victim.write_bytes(b"the user's results")
+    path = tmp_path / "catalogue.json"
+    path.write_text(json.dumps({"datasets": [_entry_named(name)]}))
+    with pytest.raises(DatasetError, match=re.escape("is not a dataset name")) as caught:
+        datasets.get(name, catalogue_path=str(path), progress=False)
+    assert f"{path}: datasets[0]: field 'name'" in str(caught.value) and "\n" not in str(caught.value)
+    if victim.parent != (home / "datasets").resolve():
+        assert victim.read_bytes() == b"the user's results"
+        assert sorted(p.name for p in victim.parent.iterdir()) == [victim.name]
+
+
+@pytest.mark.parametrize("name", ["../../somewhere/results", "/etc/passwd", "a/../b", "..\\x"])
+def test_a_name_the_user_passes_is_checked_before_any_path_is_made(name):
+    for call in (lambda: datasets.get(name), lambda: catalogue.cache_path(name)):
+        with pytest.raises(DatasetError, match=re.escape("is not a dataset name")):
+            call()
+
+
+def test_every_shipped_name_is_a_dataset_name():
+    for name in catalogue.load():
+        assert catalogue.check_name(name) == name and catalogue.cache_path(name).parent == catalogue.cache_dir()
