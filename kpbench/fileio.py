@@ -1,5 +1,6 @@
 """kpbench's file I/O: files that must appear whole or not at all (and the temporaries a killed
-writer leaves behind), JSON written that way, file digests, portable paths, torch state."""
+writer leaves behind), JSON written that way, locks between processes, file digests, portable
+paths, torch state."""
 
 from __future__ import annotations
 
@@ -43,6 +44,29 @@ def atomic_path(final: str | os.PathLike, verify: Callable[[Path], None] | None 
         os.replace(temporary, final)
     finally:
         temporary.unlink(missing_ok=True)
+
+
+@contextlib.contextmanager
+def exclusive_lock(path: str | os.PathLike, waiting: Callable[[], None] | None = None) -> Iterator[None]:
+    """Holds an exclusive ``flock`` on ``path`` (created if need be, never removed: removing a
+    lock file lets a third process lock a new file while a second holds the old one) for the
+    block; a lock held by another process or thread makes it wait, calling ``waiting`` first.
+    The lock ends with the block, or with the process however it ends."""
+    import fcntl
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    descriptor = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(descriptor, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            if waiting is not None:
+                waiting()
+            fcntl.flock(descriptor, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(descriptor)  # releases the lock
 
 
 def write_json_atomic(

@@ -9,6 +9,7 @@
 
 from __future__ import annotations
 
+import functools
 import logging
 import os
 from collections.abc import Sequence
@@ -22,7 +23,7 @@ from kpbench.datasets.episodes import Episode, Episodes
 from kpbench.datasets.reader import KeypointFrames
 from kpbench.datasets.schema import DatasetError
 from kpbench.errors import InvalidArgumentError
-from kpbench.fileio import file_sha256
+from kpbench.fileio import exclusive_lock, file_sha256
 
 # Notices of long operations (a corrupted cache, a local build, stale temporaries) go to stderr
 # through logging, where the CLI shows them and a library user may silence them.
@@ -112,6 +113,15 @@ def get(name: str, generate: bool = False, progress: bool = True, catalogue_path
     returned and whenever it has changed since; the next ``get`` of the unchanged file is instant."""
     entry = catalogue.lookup(name, catalogue.load(catalogue_path))
     final = catalogue.cache_path(name)
+    # One get of a name at a time: two at once appended to one .part, and the second reported a
+    # sha256 mismatch. The second waits, then reuses what the first verified.
+    waiting = functools.partial(LOG.warning, "another kpbench is getting %s; waiting for it", name)
+    with exclusive_lock(catalogue.lock_path(final), waiting):
+        return _get(name, entry, final, generate, progress)
+
+
+def _get(name: str, entry: catalogue.Entry, final: Path, generate: bool, progress: bool) -> Path:
+    """``get``'s work, under the lock of ``final``."""
     clean_folder(final)
     if _reuse(final, entry):
         return final

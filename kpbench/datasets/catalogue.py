@@ -76,6 +76,11 @@ def cache_path(name: str) -> Path:
     return cache_dir() / f"{check_name(name)}.h5"
 
 
+def lock_path(path: Path) -> Path:
+    """The lock file beside cached ``path`` that one ``get`` of it holds at a time."""
+    return path.with_name(f".{path.name}.lock")
+
+
 def _marker(path: Path) -> Path:
     return path.with_name(f".{path.name}.verified")
 

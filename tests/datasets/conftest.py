@@ -46,8 +46,8 @@ def corrupt_frame():
 
 class _Handler(http.server.BaseHTTPRequestHandler):
     """Serves the server's files with Range support; paths under /cut/ stop half-way once, under
-    /slow/ trickle a byte every 20 ms for 2 s and stop (once), under /long/ go on past the file
-    with up to 64 MB of other bytes and no Content-Length."""
+    /slow/ trickle a byte every 20 ms for 2 s and stop (once), under /paced/ come 16 kB every
+    5 ms, under /long/ go on past the file with up to 64 MB of other bytes and no Content-Length."""
 
     def log_message(self, *args) -> None:  # keep test output quiet
         pass
@@ -81,6 +81,11 @@ class _Handler(http.server.BaseHTTPRequestHandler):
                 self.wfile.write(body[: len(body) // 2])
                 self.wfile.flush()
                 self.connection.shutdown(2)  # the transfer dies mid-file
+            elif mode == "paced":
+                for start in range(0, len(body), 1 << 14):
+                    self.wfile.write(body[start : start + (1 << 14)])
+                    self.wfile.flush()
+                    time.sleep(0.005)
             elif mode == "slow" and not server.slow_done:
                 server.slow_done = True
                 for byte in body[:100]:

@@ -187,3 +187,31 @@ def test_get_trusts_a_verified_cached_file_until_it_changes(small_dataset, tmp_p
     corrupt_frame(cached, 0)
     with pytest.raises(DatasetError, match="could not download"):
         datasets.get("small-v0", catalogue_path=path, progress=False)
+
+
+def test_two_gets_of_one_name_at_once_both_succeed_and_download_once(small_dataset, http_server, tmp_path, caplog):
+    """Two ``get``s at once appended to one ``.part``, and one reported a sha256 mismatch that was
+    not there. Now the second waits for the first (a lock beside the cache file) and reuses its
+    verified file."""
+    import threading
+
+    shutil.copyfile(small_dataset, http_server.root / "small-v0.h5")
+    path, entry = _catalogue(tmp_path, small_dataset, [f"{http_server.url}/paced/small-v0.h5"])
+    start, results = threading.Barrier(2), {}
+
+    def get(index: int) -> None:
+        start.wait()
+        try:
+            results[index] = datasets.get("small-v0", catalogue_path=path, progress=False)
+        except DatasetError as error:
+            results[index] = error
+
+    threads = [threading.Thread(target=get, args=(i,)) for i in range(2)]
+    with caplog.at_level(logging.WARNING, logger="kpbench.datasets"):
+        for thread in threads:
+            thread.start()
+        for thread in threads:
+            thread.join(60)
+    assert results == {0: catalogue.cache_path("small-v0"), 1: catalogue.cache_path("small-v0")}, results
+    assert file_sha256(results[0]) == entry["sha256"] and len(http_server.requests) == 1
+    assert "another kpbench is getting small-v0; waiting for it" in caplog.text
