@@ -3,12 +3,22 @@
 dm_control's ``physics.render`` builds a new scene on every call and renders with shadows,
 4x multisampling, reflections and a skybox: about 60 frames/s at 128x128 on one core here. With
 those off and the scene kept between frames this renderer reaches about 1,000 frames/s.
+
+An EGL context is current to one thread at a time, and stays bound to a thread that made it
+current even after that thread has ended: an env rendered in a worker thread could then be closed
+by no other (``EGL_BAD_ACCESS``, again at exit). So every use of the context (open, frame,
+texture upload, close) makes it current and releases it again, under a lock: any thread may
+render or close an env, one at a time. The release costs about 20 us a frame here (2% at 1,000
+frames/s).
 """
 
 from __future__ import annotations
 
 import atexit
+import contextlib
+import threading
 import weakref
+from collections.abc import Iterator
 
 import mujoco
 import numpy as np
@@ -39,6 +49,17 @@ def _register_closer() -> None:
         _CLOSER_REGISTERED = True
 
 
+def _release_current() -> None:
+    """Leaves no context current on this thread, so that another thread may make it current
+    (EGL only: OSMesa and GLFW do not bind a context to the thread that used it last)."""
+    if glbackend.BACKEND == "egl":
+        import mujoco.egl
+
+        egl = mujoco.egl.EGL
+        if mujoco.egl.EGL_DISPLAY is not None:  # None: terminated at exit, or never made
+            egl.eglMakeCurrent(mujoco.egl.EGL_DISPLAY, egl.EGL_NO_SURFACE, egl.EGL_NO_SURFACE, egl.EGL_NO_CONTEXT)
+
+
 class Renderer:
     """Renders one model from one camera. The GL context is created on the first frame, so that
     an env built in a parent process and used in a forked worker never shares a context."""
@@ -62,6 +83,20 @@ class Renderer:
         self._option.sitegroup[HIDDEN_GEOM_GROUP] = 0
         self._perturb = mujoco.MjvPerturb()
         self._scene: mujoco.MjvScene | None = None
+        self._lock = threading.Lock()  # one thread at a time has the context current
+
+    @contextlib.contextmanager
+    def _current(self) -> Iterator[None]:
+        """The context current on this thread for the block, released after it."""
+        with self._lock:
+            if self._context is None:
+                self._open()
+            else:
+                self._gl.make_current()
+            try:
+                yield
+            finally:
+                _release_current()
 
     def _open(self) -> None:
         model, settings = self._model, self._settings
@@ -87,31 +122,33 @@ class Renderer:
 
     def render(self, data: mujoco.MjData) -> np.ndarray:
         """Returns a fresh (height, width, 3) uint8 RGB frame of the current state."""
-        if self._context is None:
-            self._open()
-        else:
-            self._gl.make_current()
-        mujoco.mjv_updateScene(
-            self._model, data, self._option, self._perturb, self._camera, mujoco.mjtCatBit.mjCAT_ALL, self._scene
-        )
-        mujoco.mjr_render(self._viewport, self._scene, self._context)
-        mujoco.mjr_readPixels(self._pixels, None, self._viewport, self._context)
-        return self._pixels[::-1].copy()  # OpenGL's first row is the bottom one
+        with self._current():
+            mujoco.mjv_updateScene(
+                self._model, data, self._option, self._perturb, self._camera, mujoco.mjtCatBit.mjCAT_ALL, self._scene
+            )
+            mujoco.mjr_render(self._viewport, self._scene, self._context)
+            mujoco.mjr_readPixels(self._pixels, None, self._viewport, self._context)
+            return self._pixels[::-1].copy()  # OpenGL's first row is the bottom one
 
     def upload_texture(self, texture_id: int) -> None:
         """Sends a texture edited in ``model.tex_data`` to the GPU (a no-op before the first frame)."""
         if self._context is not None:
-            self._gl.make_current()
-            mujoco.mjr_uploadTexture(self._model, self._context, texture_id)
+            with self._current():
+                mujoco.mjr_uploadTexture(self._model, self._context, texture_id)
 
     def close(self) -> None:
-        """Releases the GL context; the renderer reopens one if asked for another frame."""
-        if self._context is None:
-            return
-        self._gl.make_current()
-        self._context.free()
-        self._context = None
-        self._scene = None
-        self._gl.free()
-        self._gl = None
-        _LIVE.discard(self)
+        """Releases the GL context, from any thread; the renderer reopens one if asked for
+        another frame."""
+        with self._lock:
+            if self._context is None:
+                return
+            self._gl.make_current()
+            try:
+                self._context.free()
+            finally:
+                _release_current()
+            self._context = None
+            self._scene = None
+            self._gl.free()
+            self._gl = None
+            _LIVE.discard(self)

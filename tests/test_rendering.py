@@ -54,6 +54,34 @@ def test_process_exit_prints_no_gl_traceback():
         assert "Traceback" not in result.stderr and "Error" not in result.stderr, result.stderr
 
 
+THREADS_SCRIPT = """
+import threading, numpy as np, kpbench
+env, frames = kpbench.make("walker-pixels"), {}
+def in_a_thread(work):
+    thread = threading.Thread(target=work)
+    thread.start()
+    thread.join()
+in_a_thread(lambda: frames.setdefault("thread", env.reset(seed=0)[0]))
+env.close()  # from another thread than the one that rendered (it has ended)
+frames["main"] = env.reset(seed=0)[0]  # reopened here
+in_a_thread(lambda: frames.setdefault("again", env.reset(seed=0)[0]))  # rendered here, then there
+env.reset(seed=0)
+in_a_thread(env.close)  # rendered in the main thread, closed in another
+assert np.array_equal(frames["thread"], frames["main"]) and np.array_equal(frames["main"], frames["again"])
+left_open = kpbench.make("cheetah-pixels")
+in_a_thread(lambda: left_open.reset(seed=0))  # rendered in a thread that has ended, closed at exit
+print("done")
+"""
+
+
+def test_an_env_rendered_in_one_thread_closes_from_another_and_exit_is_quiet():
+    """EGL binds a context to the thread that made it current, even once that thread has ended:
+    closing from another thread raised EGLError (EGL_BAD_ACCESS), and again at exit."""
+    result = _run(THREADS_SCRIPT)
+    assert result.returncode == 0 and result.stdout.strip() == "done", result.stderr[-3000:]
+    assert "Traceback" not in result.stderr and "Error" not in result.stderr, result.stderr[-3000:]
+
+
 def test_backend_is_egl_unless_the_user_chose():
     result = _run(
         "import kpbench, os; print(os.environ['MUJOCO_GL'], os.environ['LP_NUM_THREADS'])",
