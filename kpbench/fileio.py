@@ -1,18 +1,91 @@
 """kpbench's file I/O: files that must appear whole or not at all (and the temporaries a killed
-writer leaves behind), JSON written that way, locks between processes, file digests, portable
-paths, torch state."""
+writer leaves behind), a full disk as one line, JSON written that way, locks between processes,
+file digests, portable paths, torch state."""
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import hashlib
 import json
 import os
 import re
+import shutil
 import tempfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
+
+from kpbench.errors import WriteError
+
+# A write that cannot go on for want of room: a full disk or quota, a file past its
+# filesystem's or the process's size limit (``ulimit -f``; CPython ignores SIGXFSZ, so such a
+# write fails with EFBIG instead of killing the process).
+_NO_ROOM = {errno.ENOSPC, errno.EDQUOT, errno.EFBIG}
+# HDF5 reports the system's error in its text: "... errno = 28, error message = '...'".
+_HDF5_ERRNO = re.compile(r"errno = (\d+)")
+
+
+def no_room(error: BaseException) -> int | None:
+    """The errno of ``error`` where it says that a write found no room (ENOSPC, EDQUOT, EFBIG),
+    raised by the system or by HDF5 (h5py's OSError or RuntimeError); else None."""
+    code = getattr(error, "errno", None)
+    if code is None and isinstance(error, (OSError, RuntimeError)):
+        match = _HDF5_ERRNO.search(str(error))
+        code = int(match[1]) if match else None
+    return code if code in _NO_ROOM else None
+
+
+def _megabytes(size: int) -> str:
+    """``size`` bytes as ``12.3 MB`` (or kB, GB: the unit that keeps it readable)."""
+    for unit, scale in (("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+        if size >= scale:
+            return f"{size / scale:,.1f} {unit}"
+    return f"{size} bytes"
+
+
+def no_room_message(path: str | os.PathLike, code: int, needed: int | None = None) -> str:
+    """One line: what stopped the write to ``path`` (errno ``code``), the space it needs where
+    known, and what to do."""
+    folder = Path(path).parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    need = f"; it needs about {_megabytes(needed)}" if needed else ""
+    if code == errno.EFBIG:
+        import resource
+
+        limit = resource.getrlimit(resource.RLIMIT_FSIZE)[0]
+        if limit != resource.RLIM_INFINITY:
+            return (
+                f"{path}: the file size limit of this process ({_megabytes(limit)}, `ulimit -f`) stopped the "
+                f"write{need}; raise the limit (`ulimit -f unlimited`) or write less"
+            )
+        return f"{path}: larger than its filesystem allows{need}; write it to another filesystem"
+    try:
+        free = f", {_megabytes(shutil.disk_usage(folder).free)} free there"
+    except OSError:
+        free = ""
+    quota = " (disk quota exceeded)" if code == errno.EDQUOT else ""
+    return f"{path}: no space left on the device{quota}{need}{free}; free some space or write elsewhere"
+
+
+@contextlib.contextmanager
+def room_checked(path: str | os.PathLike, needed: int | Callable[[], int | None] | None = None) -> Iterator[None]:
+    """A block whose writes to ``path`` (or files for it) end, where the disk is full or a size
+    limit is reached, in one ``WriteError`` naming ``path`` and the space ``needed`` (bytes, or a
+    function that estimates them when the error comes) instead of h5py's or the system's
+    traceback; other errors pass unchanged. The caller still removes what it left (``atomic_path``
+    does). ``train``, ``score`` or any writer: ``with room_checked(out, needed=estimate): ...``."""
+    try:
+        yield
+    except WriteError:
+        raise
+    except (OSError, RuntimeError) as error:
+        code = no_room(error)
+        if code is None:
+            raise
+        size = needed() if callable(needed) else needed
+        raise WriteError(no_room_message(path, code, size)) from None
 
 
 def _prefix(final: Path) -> str:
@@ -20,11 +93,16 @@ def _prefix(final: Path) -> str:
 
 
 @contextlib.contextmanager
-def atomic_path(final: str | os.PathLike, verify: Callable[[Path], None] | None = None) -> Iterator[Path]:
+def atomic_path(
+    final: str | os.PathLike,
+    verify: Callable[[Path], None] | None = None,
+    needed: int | Callable[[], int | None] | None = None,
+) -> Iterator[Path]:
     """Yields a temporary path beside ``final``; on success runs ``verify`` on it (if given) and
     moves it into place with ``os.replace``; on any error removes it. A reader never sees a
     partial file at ``final``. The temporary's name carries the writer's pid, so that one left by
-    a killed writer can be told apart (``remove_stale_temporaries``)."""
+    a killed writer can be told apart (``remove_stale_temporaries``). A full disk or a file size
+    limit is one ``WriteError`` naming ``final`` and the space ``needed`` (``room_checked``)."""
     final = Path(final)
     final.parent.mkdir(parents=True, exist_ok=True)
     # The final suffix stays last: writers such as OpenCV choose the format by it.
@@ -34,9 +112,10 @@ def atomic_path(final: str | os.PathLike, verify: Callable[[Path], None] | None 
     os.close(fd)
     temporary = Path(temporary)
     try:
-        yield temporary
-        if verify is not None:
-            verify(temporary)
+        with room_checked(final, needed):
+            yield temporary
+            if verify is not None:
+                verify(temporary)
         # mkstemp makes the file private (0600); give it the mode a plain open() would have.
         umask = os.umask(0)
         os.umask(umask)

@@ -1,12 +1,25 @@
+import contextlib
+import errno
 import hashlib
 import json
+import re
+import resource
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from kpbench import media
-from kpbench.fileio import atomic_path, file_sha256, portable_argument, portable_path, write_json_atomic
+from kpbench.errors import WriteError
+from kpbench.fileio import (
+    atomic_path,
+    file_sha256,
+    no_room,
+    portable_argument,
+    portable_path,
+    room_checked,
+    write_json_atomic,
+)
 
 
 def test_failed_write_leaves_nothing_at_the_final_path(tmp_path):
@@ -79,3 +92,56 @@ def test_a_failed_json_write_keeps_the_old_file_and_leaves_no_temporary(tmp_path
         write_json_atomic(target, {"new": object()})  # not serializable: fails inside the write
     assert json.loads(target.read_text()) == {"old": 1}
     assert [p.name for p in tmp_path.iterdir()] == ["result.json"]
+
+
+@contextlib.contextmanager
+def file_size_limit(size: int):
+    """This process's file size limit (``ulimit -f``) at ``size`` bytes for the block: a write
+    past it fails with EFBIG (CPython ignores SIGXFSZ, which would otherwise end the process)."""
+    soft, hard = resource.getrlimit(resource.RLIMIT_FSIZE)
+    resource.setrlimit(resource.RLIMIT_FSIZE, (size, hard))
+    try:
+        yield
+    finally:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (soft, hard))
+
+
+def test_a_full_disk_is_one_write_error_naming_the_path_and_the_space(tmp_path):
+    target = tmp_path / "out" / "data.bin"
+    with pytest.raises(WriteError) as caught:
+        with room_checked(target, needed=5_000_000):
+            with open("/dev/full", "wb") as full:  # a real ENOSPC from the kernel
+                full.write(b"x" * 10)
+                full.flush()
+    message = str(caught.value)
+    assert (
+        message.startswith(f"{target}: no space left on the device; it needs about 5.0 MB, ")
+        and "free there" in message
+    )
+    assert "\n" not in message and caught.value.__cause__ is None
+
+
+def test_a_file_size_limit_in_atomic_path_is_one_line_and_leaves_nothing(tmp_path):
+    target = tmp_path / "big.bin"
+    with pytest.raises(WriteError) as caught, file_size_limit(10_000):
+        with atomic_path(target, needed=lambda: 123_456_789) as temporary:
+            temporary.write_bytes(bytes(50_000))
+    assert str(caught.value) == (
+        f"{target}: the file size limit of this process (10.0 kB, `ulimit -f`) stopped the write; it needs about "
+        "123.5 MB; raise the limit (`ulimit -f unlimited`) or write less"
+    )
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_hdf5_s_own_text_of_a_full_disk_is_recognized(tmp_path):
+    """h5py raises RuntimeError or OSError without an errno: the system's errno is in its text."""
+    import h5py
+
+    target = tmp_path / "data.h5"
+    with pytest.raises(WriteError, match=re.escape(f"{target}: the file size limit")), file_size_limit(10_000):
+        with atomic_path(target) as temporary, h5py.File(temporary, "w") as file:
+            file["x"] = np.zeros(100_000)
+    assert list(tmp_path.iterdir()) == []
+    assert no_room(RuntimeError("Can't write data (file write failed: errno = 28, error message = 'No space')")) == 28
+    assert no_room(RuntimeError("Can't decrement id ref count (errno = 2)")) is None
+    assert no_room(ValueError("errno = 28")) is None and no_room(OSError(errno.ENOSPC, "full")) == errno.ENOSPC

@@ -25,7 +25,7 @@ from kpbench import registry, software
 from kpbench.datasets import chunks, columns, schema, sources
 from kpbench.env import make
 from kpbench.errors import InvalidArgumentError
-from kpbench.fileio import atomic_path, process_alive, remove_stale_temporaries
+from kpbench.fileio import atomic_path, process_alive, remove_stale_temporaries, room_checked
 from kpbench.version import __version__
 
 TEST_FRACTION = 0.1
@@ -285,20 +285,30 @@ def collect(
             total=plan.frames, desc=f"collect {registry.spec(plan.task_id).id}", unit="frame", disable=not progress
         )
         try:
-            with context.Pool(processes, initializer=_init_worker, initargs=(counter, os.getpid())) as pool:
-                pending = [
-                    pool.apply_async(_collect_shard, (plan, i, job, p))
-                    for i, (job, p) in enumerate(zip(jobs, shard_paths))
-                ]
-                while not all(r.ready() for r in pending):
-                    time.sleep(0.2)
-                    bar.update(counter.value - bar.n)
-                for result in pending:
-                    result.get()  # raises a worker's error here
-            bar.update(counter.value - bar.n)
-            _merge(plan, shard_paths, temporary)
+            # A full disk or a size limit, in a worker or in the merge: one line, with an estimate
+            # made before the shards are removed.
+            with room_checked(out, needed=lambda: _space_needed(plan, shard_paths, counter.value)):
+                with context.Pool(processes, initializer=_init_worker, initargs=(counter, os.getpid())) as pool:
+                    pending = [
+                        pool.apply_async(_collect_shard, (plan, i, job, p))
+                        for i, (job, p) in enumerate(zip(jobs, shard_paths))
+                    ]
+                    while not all(r.ready() for r in pending):
+                        time.sleep(0.2)
+                        bar.update(counter.value - bar.n)
+                    for result in pending:
+                        result.get()  # raises a worker's error here
+                bar.update(counter.value - bar.n)
+                _merge(plan, shard_paths, temporary)
         finally:
             bar.close()
             for path in shard_paths:
                 Path(path).unlink(missing_ok=True)
     return out
+
+
+def _space_needed(plan: Plan, shard_paths: list[str], done: int) -> int | None:
+    """About the space a collection needs, from the shards written so far: their size at the
+    end, twice (the merged file is written while the shards are still there)."""
+    written = sum(os.stat(path).st_size for path in shard_paths if os.path.exists(path))
+    return 2 * written * plan.frames // done if written and done else None

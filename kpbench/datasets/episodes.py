@@ -157,6 +157,11 @@ class Episodes(Sequence[Episode]):
         """The Dict keys of the observations, in order (``joints``, ``true_kp``, ...)."""
         return [aligned.observation_key(registry.spec(task_id).observation) for task_id in self.task_ids]
 
+    @property
+    def rows(self) -> int:
+        """The split's rows: T + 1 for each episode of T steps."""
+        return sum(end - start for start, end in self._bounds)
+
     def __len__(self) -> int:
         return len(self._bounds)
 

@@ -13,6 +13,7 @@ and checked, and only then moved to its place: a failed export leaves nothing be
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import shutil
 import tempfile
@@ -27,6 +28,7 @@ from kpbench import aligned, software
 from kpbench.datasets.episodes import Episodes
 from kpbench.datasets.schema import DatasetError
 from kpbench.errors import InvalidArgumentError, WriteError
+from kpbench.fileio import room_checked
 from kpbench.version import __version__
 
 DATA_FORMATS = ("hdf5", "arrow")
@@ -116,7 +118,7 @@ def export(
     root.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=".kpbench-export-", dir=root))  # hidden: Minari lists none
     try:
-        with _minari_root(staging), warnings.catch_warnings():
+        with room_checked(final, _space_needed(episodes)), _minari_root(staging), warnings.catch_warnings():
             for unset in ("author_email", "code_permalink"):
                 warnings.filterwarnings("ignore", message=f"`{unset}` is set to None")
             spec = aligned.env_spec(episodes.task_ids)
@@ -147,6 +149,16 @@ def export(
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return final
+
+
+def _space_needed(episodes: Episodes) -> int:
+    """About the bytes Minari writes for ``episodes``: every row's observations, action, reward
+    (float64), flags and infos, uncompressed."""
+    spaces = episodes.env.observation_space.spaces.values()
+    observation = sum(math.prod(space.shape) * space.dtype.itemsize for space in spaces)
+    action = math.prod(episodes.env.action_space.shape) * episodes.env.action_space.dtype.itemsize
+    keypoints = math.prod(episodes.frames.batch(np.arange(0))["keypoints_2d"].shape[1:]) * 4
+    return episodes.rows * (observation + action + 8 + 2 + keypoints + 4)
 
 
 def _description(episodes: Episodes) -> str:

@@ -23,7 +23,7 @@ import numpy as np
 from kpbench.datasets import episodes as episodes_module
 from kpbench.datasets import schema
 from kpbench.errors import InvalidArgumentError
-from kpbench.fileio import file_sha256
+from kpbench.fileio import file_sha256, room_checked
 
 
 def _size_category(steps: int) -> str:
@@ -129,7 +129,6 @@ def publish_folder(
 ) -> list[dict[str, Any]]:
     """Writes the folder ``out`` (which must not exist, or be empty) for ``paths``; returns the
     catalogue entries. Each file is verified in full first."""
-    from kpbench import datasets
 
     out = Path(out)
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
@@ -141,23 +140,33 @@ def publish_folder(
         raise InvalidArgumentError(f"two files share a name: {names}")
     out.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    needed = sum(Path(p).stat().st_size for p in paths if Path(p).is_file())  # and cards, sums: a few kB
     try:
-        entries, sums = [], []
-        for path in map(Path, paths):
-            urls = (f"{url_base.rstrip('/')}/{path.name}",) if url_base else ()
-            entry = datasets.publish(path, urls)  # verifies it
-            shutil.copyfile(path, staging / path.name)
-            if file_sha256(staging / path.name) != entry["sha256"]:
-                raise OSError(f"{path}: the copy differs from the file")
-            (staging / f"{path.stem}.md").write_text(card(path, entry))
-            sums.append(f"{entry['sha256']}  {path.name}")
-            entries.append(entry)
-        (staging / "SHA256SUMS").write_text("\n".join(sums) + "\n")
-        (staging / "catalogue.json").write_text(json.dumps({"datasets": entries}, indent=2) + "\n")
+        with room_checked(out, needed):
+            entries = _stage(paths, staging, url_base)
         os.chmod(staging, 0o755)
         if out.exists():
             out.rmdir()
         os.replace(staging, out)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
+    return entries
+
+
+def _stage(paths: Sequence[str | os.PathLike], staging: Path, url_base: str | None) -> list[dict[str, Any]]:
+    """Writes the folder's files into ``staging``; returns the catalogue entries."""
+    from kpbench import datasets
+
+    entries, sums = [], []
+    for path in map(Path, paths):
+        urls = (f"{url_base.rstrip('/')}/{path.name}",) if url_base else ()
+        entry = datasets.publish(path, urls)  # verifies it
+        shutil.copyfile(path, staging / path.name)
+        if file_sha256(staging / path.name) != entry["sha256"]:
+            raise OSError(f"{path}: the copy differs from the file")
+        (staging / f"{path.stem}.md").write_text(card(path, entry))
+        sums.append(f"{entry['sha256']}  {path.name}")
+        entries.append(entry)
+    (staging / "SHA256SUMS").write_text("\n".join(sums) + "\n")
+    (staging / "catalogue.json").write_text(json.dumps({"datasets": entries}, indent=2) + "\n")
     return entries

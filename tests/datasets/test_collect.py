@@ -209,3 +209,20 @@ def test_a_collection_takes_its_sizes_from_the_task(small_dataset, make_env):
     assert dims == schema.Dims(
         render.height, render.width, env.robot.num_keypoints, model.nq, model.nv, env.action_space.shape[0]
     )
+
+
+def test_a_file_size_limit_during_collection_is_one_line_and_leaves_nothing(tmp_path):
+    """A full disk or ``ulimit -f`` ended in h5py's RuntimeError traceback, from a worker."""
+    out = tmp_path / "out" / "limited.h5"
+    command = (
+        f"ulimit -f 40 && exec {sys.executable} -m kpbench.cli data collect walker-joints --frames 30 "
+        f"--source random --episode-steps 15 --shards 1 --processes 1 --out {out}"
+    )
+    result = subprocess.run(["bash", "-c", command], capture_output=True, text=True, timeout=300)
+    last = result.stderr.strip().splitlines()[-1]
+    assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr[-3000:]
+    assert last.startswith(f"kpbench data: error: {out}: the file size limit of this process (41.0 kB, `ulimit -f`)"), (
+        last
+    )
+    assert "it needs about" in last and "raise the limit" in last
+    assert list(out.parent.iterdir()) == []

@@ -11,6 +11,7 @@ from kpbench import datasets
 from kpbench.cli import main
 from kpbench.datasets import minari_export
 from kpbench.errors import InvalidArgumentError, WriteError
+from tests.test_fileio import file_size_limit
 
 minari = pytest.importorskip("minari")
 
@@ -95,3 +96,14 @@ def test_bad_ids_and_formats_are_named(episodes, minari_root):
     empty._bounds = []
     with pytest.raises(datasets.DatasetError, match="no episodes"):
         minari_export.export(empty, "kpbench/empty-v0", progress=False)
+
+
+def test_a_file_size_limit_during_export_is_one_line_and_leaves_nothing(episodes, minari_root):
+    """A full disk during ``export`` ended in h5py's raw RuntimeError traceback."""
+    with pytest.raises(WriteError) as caught, file_size_limit(200_000):
+        minari_export.export(episodes, "kpbench/walker-test/limited-v0", progress=False)
+    message = str(caught.value)
+    assert message.startswith(f"{minari_root / 'kpbench/walker-test/limited-v0'}: the file size limit") and (
+        "it needs about" in message and "\n" not in message
+    )
+    assert not any(path.is_file() for path in minari_root.rglob("*")), list(minari_root.rglob("*"))

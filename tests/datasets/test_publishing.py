@@ -9,8 +9,9 @@ import pytest
 from kpbench import datasets
 from kpbench.cli import main
 from kpbench.datasets import catalogue, publishing
-from kpbench.errors import InvalidArgumentError
+from kpbench.errors import InvalidArgumentError, WriteError
 from tests.datasets.conftest import POLICY
+from tests.test_fileio import file_size_limit
 
 
 @pytest.fixture
@@ -86,3 +87,16 @@ def test_publish_without_out_still_prints_one_entry(action_dataset, capsys):
     assert main(["data", "publish", str(action_dataset)]) == 0
     entry = json.loads(capsys.readouterr().out)
     assert entry["returns"]["episodes"] == 4 and len(entry["policies"]) == 1
+
+
+def test_a_file_size_limit_during_publish_is_one_line_and_leaves_no_folder(tmp_path, action_dataset):
+    """A full disk during ``publish --out`` ended in a raw OSError traceback."""
+    out = tmp_path / "site"
+    with pytest.raises(WriteError) as caught, file_size_limit(action_dataset.stat().st_size // 2):
+        publishing.publish_folder([action_dataset], out)
+    size, limit = action_dataset.stat().st_size, action_dataset.stat().st_size // 2
+    assert str(caught.value) == (
+        f"{out}: the file size limit of this process ({limit / 1e3:.1f} kB, `ulimit -f`) stopped the write; "
+        f"it needs about {size / 1e3:.1f} kB; raise the limit (`ulimit -f unlimited`) or write less"
+    )
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
