@@ -36,6 +36,45 @@ def no_room(error: BaseException) -> int | None:
     return code if code in _NO_ROOM else None
 
 
+# Below this many free bytes, a write error that names no errno is taken for a full disk.
+NEARLY_FULL = 1 << 20
+
+
+def _existing_folder(path: Path) -> Path:
+    folder = path.parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    return folder
+
+
+def _written_for(path: Path) -> Iterator[Path]:
+    """``path`` and what is being written for it: ``atomic_path``'s temporaries and staging
+    folders beside it (``.<name>.…``), with the files in them."""
+    candidates = [path] + (sorted(path.parent.glob(f".{path.name}.*")) if path.parent.is_dir() else [])
+    for candidate in candidates:
+        if candidate.is_file():
+            yield candidate
+        elif candidate.is_dir():
+            yield from (inner for inner in candidate.rglob("*") if inner.is_file())
+
+
+def probe_room(path: str | os.PathLike) -> int | None:
+    """What a write error that names no errno (torch's writer says "unexpected pos", pyarrow its
+    own words) most likely was: EFBIG where a file written for ``path`` has reached this
+    process's size limit, ENOSPC where its filesystem has less than ``NEARLY_FULL`` bytes free;
+    else None."""
+    import resource
+
+    path = Path(path)
+    limit = resource.getrlimit(resource.RLIMIT_FSIZE)[0]
+    if limit != resource.RLIM_INFINITY and any(f.stat().st_size >= limit for f in _written_for(path)):
+        return errno.EFBIG
+    try:
+        return errno.ENOSPC if shutil.disk_usage(_existing_folder(path)).free < NEARLY_FULL else None
+    except OSError:
+        return None
+
+
 def _megabytes(size: int) -> str:
     """``size`` bytes as ``12.3 MB`` (or kB, GB: the unit that keeps it readable)."""
     for unit, scale in (("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
@@ -47,9 +86,7 @@ def _megabytes(size: int) -> str:
 def no_room_message(path: str | os.PathLike, code: int, needed: int | None = None) -> str:
     """One line: what stopped the write to ``path`` (errno ``code``), the space it needs where
     known, and what to do."""
-    folder = Path(path).parent
-    while not folder.exists() and folder != folder.parent:
-        folder = folder.parent
+    folder = _existing_folder(Path(path))
     need = f"; it needs about {_megabytes(needed)}" if needed else ""
     if code == errno.EFBIG:
         import resource
@@ -74,14 +111,15 @@ def room_checked(path: str | os.PathLike, needed: int | Callable[[], int | None]
     """A block whose writes to ``path`` (or files for it) end, where the disk is full or a size
     limit is reached, in one ``WriteError`` naming ``path`` and the space ``needed`` (bytes, or a
     function that estimates them when the error comes) instead of h5py's or the system's
-    traceback; other errors pass unchanged. The caller still removes what it left (``atomic_path``
-    does). ``train``, ``score`` or any writer: ``with room_checked(out, needed=estimate): ...``."""
+    traceback (an error that names no errno counts where ``probe_room`` finds the disk full or
+    a file at the limit); other errors pass unchanged. The caller still removes what it left
+    (``atomic_path`` does). ``train``, ``score`` or any writer: ``with room_checked(out, needed=estimate): ...``."""
     try:
         yield
     except WriteError:
         raise
     except (OSError, RuntimeError) as error:
-        code = no_room(error)
+        code = no_room(error) or probe_room(path)
         if code is None:
             raise
         size = needed() if callable(needed) else needed

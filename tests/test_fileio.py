@@ -145,3 +145,17 @@ def test_hdf5_s_own_text_of_a_full_disk_is_recognized(tmp_path):
     assert no_room(RuntimeError("Can't write data (file write failed: errno = 28, error message = 'No space')")) == 28
     assert no_room(RuntimeError("Can't decrement id ref count (errno = 2)")) is None
     assert no_room(ValueError("errno = 28")) is None and no_room(OSError(errno.ENOSPC, "full")) == errno.ENOSPC
+
+
+def test_a_writer_whose_error_names_no_errno_is_recognized_by_the_file_it_left(tmp_path):
+    """torch.save past the limit raises RuntimeError("... unexpected pos 576 vs 534"), no errno:
+    the temporary at the limit tells what happened."""
+    import torch
+
+    target = tmp_path / "checkpoint.pt"
+    with pytest.raises(WriteError, match=re.escape(f"{target}: the file size limit")), file_size_limit(20_000):
+        with atomic_path(target) as temporary:
+            torch.save({"weights": torch.zeros(100_000)}, temporary)
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(RuntimeError, match="not about room"), room_checked(target):
+        raise RuntimeError("not about room")  # far from any limit: passes unchanged
