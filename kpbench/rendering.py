@@ -85,6 +85,15 @@ class Renderer:
         self._scene: mujoco.MjvScene | None = None
         self._lock = threading.Lock()  # one thread at a time has the context current
 
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        del state["_lock"]  # a copy (copy.deepcopy of an env) gets a lock of its own
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._lock = threading.Lock()
+
     @contextlib.contextmanager
     def _current(self) -> Iterator[None]:
         """The context current on this thread for the block, released after it."""
