@@ -9,6 +9,7 @@
 
 from __future__ import annotations
 
+import functools
 import logging
 import os
 from collections.abc import Sequence
@@ -16,13 +17,13 @@ from pathlib import Path
 from typing import Any
 
 from kpbench.aligned import OBSERVATIONS
-from kpbench.datasets import catalogue, chunks, download, episodes, schema
+from kpbench.datasets import catalogue, chunks, columns, download, episodes, schema
 from kpbench.datasets.collection import Plan, clean_folder, collect
 from kpbench.datasets.episodes import Episode, Episodes
 from kpbench.datasets.reader import KeypointFrames
 from kpbench.datasets.schema import DatasetError
 from kpbench.errors import InvalidArgumentError
-from kpbench.fileio import file_sha256
+from kpbench.fileio import exclusive_lock, file_sha256
 
 # Notices of long operations (a corrupted cache, a local build, stale temporaries) go to stderr
 # through logging, where the CLI shows them and a library user may silence them.
@@ -112,6 +113,15 @@ def get(name: str, generate: bool = False, progress: bool = True, catalogue_path
     returned and whenever it has changed since; the next ``get`` of the unchanged file is instant."""
     entry = catalogue.lookup(name, catalogue.load(catalogue_path))
     final = catalogue.cache_path(name)
+    # One get of a name at a time: two at once appended to one .part, and the second reported a
+    # sha256 mismatch. The second waits, then reuses what the first verified.
+    waiting = functools.partial(LOG.warning, "another kpbench is getting %s; waiting for it", name)
+    with exclusive_lock(catalogue.lock_path(final), waiting):
+        return _get(name, entry, final, generate, progress)
+
+
+def _get(name: str, entry: catalogue.Entry, final: Path, generate: bool, progress: bool) -> Path:
+    """``get``'s work, under the lock of ``final``."""
     clean_folder(final)
     if _reuse(final, entry):
         return final
@@ -138,7 +148,7 @@ def _verify(path: Path, entry: catalogue.Entry | None, sha256: str | None = None
     """``verify``'s report on ``path``, checked against ``entry`` where one is given (``sha256``:
     the file's, where already known)."""
     with schema.open_checked(path) as file:
-        schema.verify_state(file, path)
+        columns.read(file, path, digest=True)
         info = schema.read_attributes(file)
     chunks.verify_frames(path)
     report = {
@@ -167,9 +177,10 @@ def verify(path: str | os.PathLike, catalogue_path: str | None = None) -> dict[s
 
 
 def publish(path: str | os.PathLike, urls: tuple[str, ...] = ()) -> dict[str, Any]:
-    """The catalogue entry for a verified file."""
+    """The catalogue entry for a verified file (named after it: the name must be a dataset name)."""
     path = Path(path)
     verify(path)
+    catalogue.check_name(path.stem)
     with schema.open_checked(path) as file:
         info = schema.read_attributes(file)
     plan = info["plan"]
