@@ -3,9 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import shlex
+import sys
 
 from kpbench import clitools
 from kpbench.errors import InvalidArgumentError
+
+INTERRUPTED = 130  # the exit status of a command ended by Ctrl-C (128 + SIGINT), as shells report it
+RESTART_HELP = "discard what OUT holds (its checkpoint, result, policies and logs) and train from scratch"
 
 
 def parse_overrides(items: list[str]) -> dict:
@@ -31,15 +36,32 @@ def parse_overrides(items: list[str]) -> dict:
 
 
 def _train(args: argparse.Namespace) -> None:
-    from kpbench.rl.train import train
+    from kpbench.rl.train import Interrupted, train
 
-    result = train(args.task_id, args.steps, args.seed, args.out, args.config, parse_overrides(args.set))
+    try:
+        result = train(
+            args.task_id, args.steps, args.seed, args.out, args.config, parse_overrides(args.set), restart=args.restart
+        )
+    except Interrupted as stop:
+        # one line, not a traceback: what is kept, and the command that goes on from it
+        again = "resume with" if stop.kept_steps is not None else "start again with"
+        print(f"kpbench train: interrupted; {stop.kept()}; {again}: {_train_command(args)}", file=sys.stderr)
+        raise SystemExit(INTERRUPTED) from None
     final, timing = result["final"], result["timing"]
     print(
         f"{result['task']['id']} seed {args.seed}: {result['env_steps']:,} env steps in {timing['seconds']:.0f} s "
         f"({timing['env_steps_per_second']} steps/s); evaluation return {final['mean']:.1f} +- {final['std']:.1f}"
     )
     print(f"wrote {args.out}/result.json, policy.onnx, returns.csv; TensorBoard: tensorboard --logdir {args.out}")
+
+
+def _train_command(args: argparse.Namespace) -> str:
+    """The ``kpbench train`` command line of ``args`` (without --restart: it would discard the checkpoint)."""
+    words = ["kpbench", "train", args.task_id, "--steps", str(args.steps), "--seed", str(args.seed), "--out", args.out]
+    words += ["--config", args.config] if args.config else []
+    for item in args.set:
+        words += ["--set", item]
+    return shlex.join(words)
 
 
 def _evaluate(args: argparse.Namespace) -> None:
@@ -67,6 +89,7 @@ def _sweep(args: argparse.Namespace) -> None:
         ray_address=args.ray,
         config_file=args.config,
         overrides=parse_overrides(args.set),
+        restart=args.restart,
     )
 
 
@@ -107,12 +130,22 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
     p = commands.add_parser(
         "train",
         help="train PPO (rsl-rl) on a task",
-        description="Train the reference PPO (rsl-rl, the study's Table 1) on a task; resumes from OUT/checkpoint.pt.",
+        description="Train the reference PPO (rsl-rl, the study's Table 1) on a task. A run is its task, seed, "
+        "config and budget; OUT/checkpoint.pt and OUT/result.json record it. If OUT holds this run, it resumes "
+        "from the checkpoint (or, finished at fewer steps, trains on; finished, does nothing); if OUT holds "
+        "another run, it refuses (--restart discards it). Ctrl-C stops it, saying what was kept and the "
+        "command that resumes (exit status 130).",
     )
     p.add_argument("task_id", metavar="TASK_ID")
-    p.add_argument("--steps", type=int, default=1_000_000, help="env steps (default 1,000,000)")
+    p.add_argument(
+        "--steps",
+        type=int,
+        default=1_000_000,
+        help="env steps (default 1,000,000), rounded up to whole PPO updates (4,000 steps in the baseline configs)",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", required=True, help="run folder")
+    p.add_argument("--restart", action="store_true", help=RESTART_HELP)
     _add_config_options(p)
     p.set_defaults(run=_train)
 
@@ -138,7 +171,10 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
     p = commands.add_parser(
         "sweep",
         help="many training runs, locally or on Ray",
-        description="Train every (task, seed) into OUT/<task>/seed<S>/, skipping finished runs.",
+        description="Train every (task, seed) into OUT/<task>/seed<S>/: finished runs of the same budget and config "
+        "are skipped, interrupted ones resumed, ones finished at fewer steps trained on (with their checkpoint); "
+        "a folder holding another run (other config, or a budget it cannot reach) stops the sweep before any "
+        "work, unless --restart.",
     )
     p.add_argument("--tasks", nargs="+", required=True, help="task ids (space- or comma-separated)")
     p.add_argument("--seeds", default="0-4", help="e.g. 0-4 or 0,3,7 (default 0-4)")
@@ -146,6 +182,11 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True)
     p.add_argument("--workers", type=int, default=1, help="local runs at a time (default 1)")
     p.add_argument("--ray", metavar="ADDRESS", help="run on Ray: a cluster address, 'auto', or 'local'")
+    p.add_argument(
+        "--restart",
+        action="store_true",
+        help="discard the folders that hold another run than asked for and train those from scratch",
+    )
     _add_config_options(p)
     p.set_defaults(run=_sweep)
 

@@ -8,6 +8,7 @@ its ``config.json``; ``runner_config`` turns it into the dict rsl-rl's ``OnPolic
 from __future__ import annotations
 
 import copy
+import math
 import os
 from pathlib import Path
 from typing import Any
@@ -156,3 +157,131 @@ def observation_family(task: dict[str, Any]) -> str:
 def steps_per_update(config: dict[str, Any]) -> int:
     """Env steps collected between two PPO updates: envs x steps per env."""
     return int(config["env"]["num_envs"]) * int(config["runner"]["num_steps_per_env"])
+
+
+# The values a run may be given, checked before any work (a NaN learning rate or 10^9 envs fails
+# here in one line, not as a traceback from deep inside rsl-rl or an hour into a run). Keys not
+# listed (class names, model options) are checked by rsl-rl as it builds the runner.
+MAX_ENVS = 1024  # envs of one run (each a MuJoCo physics; async: spread over worker processes)
+MAX_STEPS_PER_UPDATE = 1_000_000  # the rollout buffer holds this many observations at once
+ACTIVATIONS = ("elu", "selu", "relu", "crelu", "lrelu", "tanh", "sigmoid", "softplus", "gelu", "swish", "mish")
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _integer(low: int, high: int | None = None):
+    def check(value: Any) -> str | None:
+        if isinstance(value, int) and not isinstance(value, bool) and low <= value and (high is None or value <= high):
+            return None
+        return f"a whole number from {low:,}" + (f" to {high:,}" if high else " up")
+
+    return check
+
+
+def _real(low: float, high: float | None = None, low_open: bool = False):
+    def check(value: Any) -> str | None:
+        above = _is_number(value) and (value > low if low_open else value >= low)
+        if above and (high is None or value <= high):
+            return None
+        bound = f"{'>' if low_open else '>='} {low:g}" + (f" and <= {high:g}" if high is not None else "")
+        return f"a finite number {bound}"
+
+    return check
+
+
+def _choice(*options: str):
+    return lambda value: None if value in options else "one of " + ", ".join(options)
+
+
+def _flag(value: Any) -> str | None:
+    return None if isinstance(value, bool) else "true or false"
+
+
+def _layers(value: Any) -> str | None:
+    widths = isinstance(value, list) and value and all(_integer(1, 65_536)(width) is None for width in value)
+    return None if widths and len(value) <= 16 else "a list of 1 to 16 layer widths from 1 to 65,536"
+
+
+RULES: dict[str, Any] = {
+    "env.num_envs": _integer(1, MAX_ENVS),
+    "env.vectorization": _choice("sync", "async"),
+    "env.frame_downsample": _integer(1, 16),
+    "env.include_confidence": _flag,
+    "runner.num_steps_per_env": _integer(1, MAX_STEPS_PER_UPDATE),
+    "runner.save_interval": _integer(1),
+    "runner.check_for_nan": _flag,
+    "algorithm.learning_rate": _real(0, 1, low_open=True),
+    "algorithm.schedule": _choice("fixed", "adaptive"),
+    "algorithm.desired_kl": _real(0, low_open=True),
+    "algorithm.gamma": _real(0, 1),
+    "algorithm.lam": _real(0, 1),
+    "algorithm.clip_param": _real(0, low_open=True),
+    "algorithm.entropy_coef": _real(0),
+    "algorithm.value_loss_coef": _real(0),
+    "algorithm.use_clipped_value_loss": _flag,
+    "algorithm.max_grad_norm": _real(0, low_open=True),
+    "algorithm.num_learning_epochs": _integer(1, 1000),
+    "algorithm.num_mini_batches": _integer(1, MAX_STEPS_PER_UPDATE),
+    "algorithm.normalize_advantage_per_mini_batch": _flag,
+    "algorithm.share_cnn_encoders": _flag,
+    "algorithm.optimizer": _choice("adam", "adamw", "sgd", "rmsprop"),
+    "evaluation.every_steps": _integer(1),
+    "evaluation.episodes": _integer(1, 1000),
+    "threads.update": _integer(1, 256),
+    "threads.rollout": _integer(1, 256),
+    **{f"{model}.hidden_dims": _layers for model in ("actor", "critic")},
+    **{f"{model}.activation": _choice(*ACTIVATIONS) for model in ("actor", "critic")},
+    **{f"{model}.obs_normalization": _flag for model in ("actor", "critic")},
+    **{f"{model}.distribution_cfg.init_std": _real(0, low_open=True) for model in ("actor",)},
+}
+
+
+def _lookup(config: dict[str, Any], name: str) -> tuple[bool, Any]:
+    node: Any = config
+    for key in name.split("."):
+        if not isinstance(node, dict) or key not in node:
+            return False, None
+        node = node[key]
+    return True, node
+
+
+def validate(config: dict[str, Any]) -> dict[str, Any]:
+    """``config`` itself, once every value in ``RULES`` is in range and one PPO update holds at least
+    a sample per minibatch; else a ``ConfigError`` naming the first bad value and what it may be."""
+    where = f"(in {config.get('source', 'the config')} or a --set)"
+    for name, rule in RULES.items():
+        present, value = _lookup(config, name)
+        problem = rule(value) if present else None
+        if problem:
+            raise ConfigError(f"{name} = {_toml(value)}: expected {problem} {where}")
+    per_update = steps_per_update(config)
+    if per_update > MAX_STEPS_PER_UPDATE:
+        raise ConfigError(
+            f"env.num_envs x runner.num_steps_per_env = {per_update:,} env steps per update: expected at most "
+            f"{MAX_STEPS_PER_UPDATE:,} {where}"
+        )
+    minibatches = config["algorithm"]["num_mini_batches"]
+    if minibatches > per_update:  # fewer need not divide it: rsl-rl splits an update unevenly then
+        raise ConfigError(
+            f"algorithm.num_mini_batches = {minibatches:,}: more minibatches than the {per_update:,} env steps of "
+            f"an update (env.num_envs x runner.num_steps_per_env) {where}"
+        )
+    return config
+
+
+def _toml(value: Any) -> str:
+    """``value`` as it is spelled in a config file or a ``--set``."""
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, str):
+        return f'"{value}"'
+    return repr(value)
+
+
+def prepare(
+    task_id: str, path: str | os.PathLike | None = None, overrides: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    """The checked config of a run: ``resolve``, then the ``--set`` ``overrides``, then ``validate``."""
+    return validate(override(resolve(task_id, path), overrides or {}))

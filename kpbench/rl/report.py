@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from kpbench.errors import MissingFileError
-from kpbench.fileio import atomic_path, write_json_atomic
+from kpbench.errors import KpbenchError, MissingFileError
+from kpbench.fileio import atomic_path, file_sha256, write_json_atomic
 from kpbench.rl.config import observation_family, run_name
 
 # The study's Table 2 (Gym's reward scale, 5M steps, 5 seeds) and CleanRL's PPO on dm_control at
@@ -34,14 +34,22 @@ CLEANRL_1M = {"cheetah": "432.6 ± 82.5", "walker": "392.5 ± 56.3"}
 OBSERVATIONS = ("joints", "true-kp", "learned-kp", "learned-kp+confidence", "pixels")
 
 
+class PolicyMismatchError(KpbenchError):
+    """A run's policy file that is not the one its result records (another run's, or newer)."""
+
+
 def collect(runs: str | os.PathLike, baselines: str | os.PathLike) -> list[Path]:
-    """Copies every finished run under ``runs`` into ``baselines``; returns the result files."""
+    """Copies every finished run under ``runs`` into ``baselines``; returns the result files.
+    Every run's policies are checked against the sha256 its result records before anything is
+    copied, so that a result is never committed beside another policy than its own."""
     runs, baselines = Path(runs), Path(baselines)
     if not runs.is_dir():
         raise MissingFileError(f"{runs}: no such folder (expected a sweep's output, <task>/seed<S>/result.json)")
+    finished = [(path, json.loads(path.read_text())) for path in sorted(runs.glob("*/seed*/result.json"))]
+    for result_path, result in finished:
+        _check_policies(result_path, result)
     copied = []
-    for result_path in sorted(runs.glob("*/seed*/result.json")):
-        result = json.loads(result_path.read_text())
+    for result_path, result in finished:
         name = f"{run_name(result['task'])}-seed{result['seed']}"
         with atomic_path(baselines / "policies" / f"{name}.onnx") as temporary:
             shutil.copyfile(result_path.parent / result["policy"], temporary)
@@ -55,6 +63,29 @@ def collect(runs: str | os.PathLike, baselines: str | os.PathLike) -> list[Path]
         write_json_atomic(baselines / "results" / f"{name}.json", result)
         copied.append(baselines / "results" / f"{name}.json")
     return copied
+
+
+def _check_policies(result_path: Path, result: dict) -> None:
+    """Each policy ``result`` names is there and has the sha256 the result records."""
+    for entry in (
+        {"policy": result.get("policy"), "policy_sha256": result.get("policy_sha256")},
+        *result.get("policies_at", []),
+    ):
+        path, recorded = result_path.parent / str(entry["policy"]), entry.get("policy_sha256")
+        if not recorded:
+            raise PolicyMismatchError(
+                f"{result_path} records no policy_sha256 for {entry['policy']}: it cannot be told apart from another "
+                "run's policy; train the run again with this kpbench"
+            )
+        if not path.is_file():
+            raise MissingFileError(f"{path}: missing, though {result_path} names it")
+        actual = file_sha256(path)
+        if actual != recorded:
+            raise PolicyMismatchError(
+                f"{path} (sha256 {actual[:12]}...) is not the policy {result_path} records "
+                f"(sha256 {recorded[:12]}...): the folder mixes two runs; train it again (kpbench train --restart) "
+                "or restore its own policy"
+            )
 
 
 def load_results(results: str | os.PathLike) -> dict[tuple[str, str, str], list[dict]]:

@@ -1,7 +1,11 @@
 """``kpbench sweep``: many independent training runs, in a local process pool or on a Ray cluster.
 
-Layout: ``out/<task id>/seed<S>/``, each a ``kpbench train`` folder; a folder that holds
-``result.json`` is finished and skipped, so an interrupted sweep resumes where it stopped.
+Layout: ``out/<task id>/seed<S>/``, each a ``kpbench train`` folder. Before any run starts, every
+folder is compared with the run asked for (``kpbench.rl.runfolder``: config, seed and budget): a
+folder finished at this budget is skipped, so an interrupted sweep resumes where it stopped; one
+holding another run (another config, a longer run, or a shorter finished one without the checkpoint
+to go on from) stops the sweep with one line naming the folder and both runs, unless ``restart``,
+which discards those folders and trains them from scratch.
 
 On Ray each run is one Ray task. It trains in a scratch folder of the node it lands on and
 returns the run's small files (result, config, curve, ONNX policy); the driver writes them into
@@ -23,7 +27,9 @@ from typing import Any
 from kpbench import registry
 from kpbench.errors import KpbenchError
 from kpbench.fileio import atomic_path
-from kpbench.rl.train import CONFIG, POLICY, RESULT
+from kpbench.rl import config as configs
+from kpbench.rl import runfolder
+from kpbench.rl.runfolder import CONFIG, POLICY, RESULT, RunMismatchError, RunRecord
 
 # What a Ray task sends back; TensorBoard logs and checkpoints stay on the node.
 RETURNED_FILES = (CONFIG, "returns.csv", POLICY, RESULT)
@@ -53,13 +59,49 @@ def parse_seeds(text: str) -> list[int]:
     return sorted(set(seeds))
 
 
-def plan(tasks: Iterable[str], seeds: Iterable[int], out: Path) -> tuple[list[Run], list[Run]]:
-    """All runs of the sweep, split into (to do, already finished); seed by seed, so that a sweep
-    stopped halfway has the same number of seeds of every task."""
+@dataclass(frozen=True)
+class Plan:
+    todo: list[Run]  # in order, seed by seed
+    finished: list[Run]
+    discard: list[Run]  # of todo: folders holding another run, to discard first (restart)
+
+
+def plan(
+    tasks: Iterable[str],
+    seeds: Iterable[int],
+    out: Path,
+    steps: int,
+    config_file: str | os.PathLike | None = None,
+    overrides: dict[str, Any] | None = None,
+    restart: bool = False,
+) -> Plan:
+    """All runs of the sweep, each folder checked against its run; seed by seed, so that a sweep
+    stopped halfway has the same number of seeds of every task. A folder holding another run
+    raises ``RunMismatchError`` (naming it, both runs, and how many more there are) unless
+    ``restart``; the configs are checked (``config.prepare``) before anything else."""
+    if steps <= 0:
+        raise KpbenchError(f"--steps must be positive, got {steps}")
     tasks = [registry.spec(task).id for task in tasks]
-    runs = [Run(task, seed) for seed in seeds for task in tasks]
-    finished = [run for run in runs if (run.folder(out) / RESULT).is_file()]
-    return [run for run in runs if run not in finished], finished
+    wanted = {}
+    for task in tasks:
+        config = configs.prepare(task, config_file, overrides)
+        wanted[task] = runfolder.budget(config, steps)[1], config
+    todo, finished, discard, refused = [], [], [], []
+    for run in (Run(task, seed) for seed in seeds for task in tasks):
+        env_steps, config = wanted[run.task]
+        try:
+            action, _ = runfolder.plan(run.folder(out), RunRecord(config, run.seed, env_steps))
+        except RunMismatchError as error:
+            if not restart:
+                refused.append(error)
+                continue
+            action = "discard"
+            discard.append(run)
+        (finished if action == "finished" else todo).append(run)
+    if refused:
+        more = f" (and {len(refused) - 1} more folder(s) like it)" if len(refused) > 1 else ""
+        raise RunMismatchError(f"{refused[0]}{more}")
+    return Plan(todo, finished, discard)
 
 
 def _train_one(run: Run, steps: int, folder: str, config_file: str | None, overrides: dict) -> dict:
@@ -95,11 +137,18 @@ def sweep(
     config_file: str | None = None,
     overrides: dict[str, Any] | None = None,
     log=print,
+    restart: bool = False,
 ) -> list[Run]:
-    """Runs every (task, seed) not finished yet; returns the runs this call trained."""
+    """Runs every (task, seed) not finished yet (see ``plan``); returns the runs this call trained."""
     out = Path(out)
-    todo, finished = plan(tasks, seeds, out)
-    log(f"sweep: {len(todo)} run(s) to do, {len(finished)} already finished in {out}")
+    if workers < 1:
+        raise KpbenchError(f"--workers must be at least 1, got {workers}")
+    planned = plan(tasks, seeds, out, steps, config_file, overrides, restart)
+    todo = planned.todo
+    for run in planned.discard:
+        runfolder.discard(run.folder(out))
+    discarded = f", {len(planned.discard)} folder(s) of other runs discarded" if planned.discard else ""
+    log(f"sweep: {len(todo)} run(s) to do, {len(planned.finished)} already finished in {out}{discarded}")
     if not todo:
         return []
     overrides = overrides or {}

@@ -5,8 +5,9 @@ A run's folder holds:
 - ``rsl_rl/``: rsl-rl's TensorBoard logs and checkpoints (``model_<it>.pt``), with our evaluation
   returns beside them (``Eval/mean_return``), and ``console.log`` (rsl-rl's per-iteration printout);
 - ``returns.csv``: env steps, mean training-episode return, mean and std evaluation return;
-- ``checkpoint.pt``: models, optimizer and evaluations so far, read back with ``weights_only=True``
-  (an interrupted run resumes from it; its episodes restart);
+- ``checkpoint.pt``: models, optimizer, evaluations so far and the run it is (config, seed, steps),
+  read back with ``weights_only=True``: an interrupted run resumes from it (its episodes restart),
+  a folder holding another run is refused (``kpbench.rl.runfolder``);
 - ``policy.onnx``: the final actor with its observation normalizer (``kpbench evaluate`` runs it);
 - ``policy-300k.onnx``: the actor at each leaderboard budget the run passes on its way (a 1M run's
   at 300k), so that its entry at that budget can be verified too (``result.json``'s ``policies_at``);
@@ -24,10 +25,12 @@ from __future__ import annotations
 import contextlib
 import csv
 import json
-import math
 import os
+import shutil
+import sys
 import time
 from collections import deque
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -39,19 +42,35 @@ from kpbench import registry, software, timing
 from kpbench.errors import KpbenchError
 from kpbench.fileio import atomic_path, file_sha256, load_torch_state, write_json_atomic
 from kpbench.rl import config as configs
+from kpbench.rl import runfolder
 from kpbench.rl.evaluate import EVALUATION_SEED, MAX_TRAINING_SEED, TRAINING_SEED_STRIDE, run_episodes, summary
 from kpbench.rl.policy import export_onnx
+from kpbench.rl.runfolder import CHECKPOINT, CONFIG, KEPT_POLICIES, POLICY, RESULT, RunRecord
 from kpbench.rl.timed_update import TimedUpdate
 from kpbench.rl.vecenv import OBSERVATION_GROUP, RslRlVecEnv, observation_group
-from kpbench.spec import BUDGETS
 from kpbench.vector import make_vec
 from kpbench.version import __version__
 
-RESULT, POLICY, CHECKPOINT, CONFIG = "result.json", "policy.onnx", "checkpoint.pt", "config.json"
 RESULT_SCHEMA = 1
 UNTIMED = {"seconds": 0.0, "update_seconds": 0.0, "parts": 0}  # a checkpoint's timing before any sitting
-# env steps -> the file in which a longer run keeps its policy there: policy-300k.onnx
-KEPT_POLICIES = {steps: f"policy-{name}.onnx" for name, steps in BUDGETS.items()}
+
+
+class Interrupted(KeyboardInterrupt):
+    """A run stopped by Ctrl-C, with what its folder kept: the checkpoint's step, or None."""
+
+    def __init__(self, folder: Path, kept_steps: int | None, env_steps: int) -> None:
+        super().__init__(folder, kept_steps, env_steps)
+        self.folder, self.kept_steps, self.env_steps = folder, kept_steps, env_steps
+
+    def kept(self) -> str:
+        """What was kept, in words."""
+        if self.kept_steps is None:
+            return "nothing kept (no update had finished)"
+        return f"kept {self.folder / CHECKPOINT} at step {self.kept_steps:,} of {self.env_steps:,}"
+
+
+def _say(line: str) -> None:
+    print(f"kpbench train: {line}", file=sys.stderr)
 
 
 def _actor_policy(actor, frame_downsample: int):
@@ -70,22 +89,83 @@ def train(
     config_file: str | os.PathLike | None = None,
     overrides: dict[str, Any] | None = None,
     progress: bool = True,
+    restart: bool = False,
+    log: Callable[[str], None] = _say,
 ) -> dict[str, Any]:
-    """Trains PPO on ``task_id`` for ``steps`` env steps (rounded up to whole updates) into
-    ``out``; returns the run's result (also written to ``out/result.json``)."""
+    """Trains PPO on ``task_id`` for ``steps`` env steps (rounded up to whole updates, which ``log``
+    says) into ``out``; returns the run's result (also written to ``out/result.json``).
+
+    A folder holding this run resumes (or, finished at a shorter budget, trains on; finished,
+    returns its result); one holding another run raises ``RunMismatchError``, unless ``restart``
+    discards it first (``kpbench.rl.runfolder``). Ctrl-C raises ``Interrupted``, which says what
+    the folder kept."""
+    if not isinstance(seed, int) or not 0 <= seed <= MAX_TRAINING_SEED:
+        raise KpbenchError(f"seed {seed} is outside 0..{MAX_TRAINING_SEED}; evaluation seeds start above it")
+    if not isinstance(steps, int) or steps <= 0:
+        raise KpbenchError(f"--steps must be a positive whole number, got {steps}")
+    config = configs.prepare(task_id, config_file, overrides)
+    out = Path(out)
+    per_update = configs.steps_per_update(config)
+    iterations, env_steps = runfolder.budget(config, steps)
+    if env_steps != steps:
+        log(
+            f"--steps {steps:,} rounded up to {env_steps:,}: whole PPO updates of {per_update:,} env steps "
+            f"(env.num_envs {config['env']['num_envs']} x runner.num_steps_per_env "
+            f"{config['runner']['num_steps_per_env']})"
+        )
+    wanted = RunRecord(config, seed, env_steps)
+    if restart and _holds_anything(out):
+        runfolder.discard(out)
+        log(f"--restart: discarded the run {out} held; training from scratch")
+    action, there = runfolder.plan(out, wanted)
+    if action == "finished":
+        log(f"{out} already holds this run, finished ({env_steps:,} steps): nothing to do (--restart trains it again)")
+        return json.loads((out / RESULT).read_text())
+    if action == "extend":
+        _reopen(out, there.run.env_steps, log, env_steps)
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        return _train(config, steps, seed, out, iterations, progress, log)
+    except KeyboardInterrupt:
+        kept = None
+        if (out / CHECKPOINT).is_file():
+            kept = int(load_torch_state(out / CHECKPOINT, KpbenchError)["iterations"]) * per_update
+        raise Interrupted(out, kept, env_steps) from None
+
+
+def _holds_anything(out: Path) -> bool:
+    return any((out / name).exists() for name in (RESULT, CHECKPOINT, CONFIG, "rsl_rl"))
+
+
+def _reopen(out: Path, finished_steps: int, log: Callable[[str], None], env_steps: int) -> None:
+    """Makes a run finished at ``finished_steps`` an unfinished one again, to train on: its result
+    goes (it is written anew at the end), its final policy stays as the policy at that budget
+    where it is a leaderboard budget, as a run passing it keeps it."""
+    if finished_steps in KEPT_POLICIES and (out / POLICY).is_file():
+        shutil.copyfile(out / POLICY, out / KEPT_POLICIES[finished_steps])
+    (out / RESULT).unlink()
+    log(f"extending the finished {finished_steps:,}-step run in {out} to {env_steps:,} steps")
+
+
+def _train(
+    config: dict[str, Any],
+    steps: int,
+    seed: int,
+    out: Path,
+    iterations: int,
+    progress: bool,
+    log: Callable[[str], None],
+) -> dict[str, Any]:
+    """The training itself, into a folder that holds this run or nothing."""
     from rsl_rl.runners import OnPolicyRunner
 
-    if not 0 <= seed <= MAX_TRAINING_SEED:
-        raise KpbenchError(f"seed {seed} is outside 0..{MAX_TRAINING_SEED}; evaluation seeds start above it")
-    if steps <= 0:
-        raise KpbenchError(f"--steps must be positive, got {steps}")
-    config = configs.override(configs.resolve(task_id, config_file), overrides or {})
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     per_update = configs.steps_per_update(config)
-    iterations = math.ceil(steps / per_update)
     every = max(1, round(config["evaluation"]["every_steps"] / per_update))
-    write_json_atomic(out / CONFIG, {**config, "steps": steps, "seed": seed, "iterations": iterations})
+    record = runfolder.record_json(config, seed, steps)
+    write_json_atomic(
+        out / CONFIG,
+        {**config, "steps": steps, "seed": seed, "iterations": iterations, "env_steps": iterations * per_update},
+    )
 
     torch.manual_seed(seed)
     np.random.seed(seed)
@@ -108,6 +188,8 @@ def train(
         runner = OnPolicyRunner(env, configs.runner_config(config), str(log_dir), device="cpu")
     update = TimedUpdate.around(runner, config)
     state = _resume(out / CHECKPOINT, runner)
+    if state["iterations"]:
+        log(f"resuming {out / CHECKPOINT} at step {state['iterations'] * per_update:,} of {iterations * per_update:,}")
     done = state["iterations"]
 
     recent: deque[float] = deque(maxlen=20)
@@ -149,7 +231,7 @@ def train(
                 "timed_from": state["timed_from"],
                 "parts": state["parts"] + 1,
             }
-            _save_checkpoint(out / CHECKPOINT, runner, done, state["evaluations"], timed)
+            _save_checkpoint(out / CHECKPOINT, runner, done, state["evaluations"], {**timed, "run_json": record})
             _write_csv(out / "returns.csv", state["evaluations"])
             elapsed = time.perf_counter() - began
             bar.set_postfix(
@@ -178,6 +260,7 @@ def train(
         "schema": RESULT_SCHEMA,
         "task": env.task_spec.describe(),
         "seed": seed,
+        "steps": steps,  # as asked; env_steps: rounded up to whole updates
         "env_steps": done * per_update,
         "final": state["evaluations"][-1],
         "evaluations": state["evaluations"],
@@ -227,8 +310,9 @@ def _heldout_evaluation(task, runner, config: dict, options: dict, frame_downsam
         envs.close()
 
 
-def _save_checkpoint(path: Path, runner, iterations: int, evaluations: list[dict], timed: dict[str, Any]) -> None:
-    state = {**runner.alg.save(), "iterations": iterations, "evaluations_json": json.dumps(evaluations), **timed}
+def _save_checkpoint(path: Path, runner, iterations: int, evaluations: list[dict], extra: dict[str, Any]) -> None:
+    """``extra``: the timing so far and ``run_json``, the run it is (``kpbench.rl.runfolder``)."""
+    state = {**runner.alg.save(), "iterations": iterations, "evaluations_json": json.dumps(evaluations), **extra}
     with atomic_path(path) as temporary:
         torch.save(state, temporary)
 
