@@ -70,7 +70,11 @@ def _stdout_closed() -> bool:
 
 def main(argv: list[str] | None = None) -> int:
     """Runs the command ``argv`` (default: the process's arguments); returns its exit status."""
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)  # seconds: it imports torch
+    except KeyboardInterrupt:  # Ctrl-C before the command began: one line, the shell's status for it
+        print("kpbench: interrupted while starting; nothing was done", file=sys.stderr)
+        return 130
     try:
         args.run(args)
         sys.stdout.flush()  # here, not at exit: a reader that is gone is then seen below

@@ -36,16 +36,20 @@ def parse_overrides(items: list[str]) -> dict:
 
 
 def _train(args: argparse.Namespace) -> None:
-    from kpbench.rl.train import Interrupted, train
-
     try:
+        from kpbench.rl.train import train  # seconds: torch
+
         result = train(
             args.task_id, args.steps, args.seed, args.out, args.config, parse_overrides(args.set), restart=args.restart
         )
-    except Interrupted as stop:
+    except KeyboardInterrupt as stop:
         # one line, not a traceback: what is kept, and the command that goes on from it
-        again = "resume with" if stop.kept_steps is not None else "start again with"
-        print(f"kpbench train: interrupted; {stop.kept()}; {again}: {_train_command(args)}", file=sys.stderr)
+        if not hasattr(stop, "kept"):  # not train's Interrupted: before training began (importing torch, say)
+            kept, again, command = f"{args.out} left as it was", "run again with", _train_command(args, args.restart)
+        else:  # --restart has done its work by now: going on from the checkpoint must not discard it
+            again = "start again with" if stop.kept_steps is None else "resume with"
+            kept, command = stop.kept(), _train_command(args, restart=False)
+        print(f"kpbench train: interrupted; {kept}; {again}: {command}", file=sys.stderr)
         raise SystemExit(INTERRUPTED) from None
     final, timing = result["final"], result["timing"]
     print(
@@ -55,10 +59,11 @@ def _train(args: argparse.Namespace) -> None:
     print(f"wrote {args.out}/result.json, policy.onnx, returns.csv; TensorBoard: tensorboard --logdir {args.out}")
 
 
-def _train_command(args: argparse.Namespace) -> str:
-    """The ``kpbench train`` command line of ``args`` (without --restart: it would discard the checkpoint)."""
+def _train_command(args: argparse.Namespace, restart: bool) -> str:
+    """The ``kpbench train`` command line of ``args``, with --restart or without."""
     words = ["kpbench", "train", args.task_id, "--steps", str(args.steps), "--seed", str(args.seed), "--out", args.out]
     words += ["--config", args.config] if args.config else []
+    words += ["--restart"] if restart else []
     for item in args.set:
         words += ["--set", item]
     return shlex.join(words)

@@ -8,13 +8,14 @@ run it holds in ``result.json`` (a finished run), else in ``checkpoint.pt`` (an 
 else in ``config.json`` (a run stopped before its first checkpoint). A checkpoint written before
 checkpoints recorded their run is read with the ``config.json`` beside it.
 
-Budgets: a longer budget for the same run resumes it and trains on (a finished run is extended);
-this is sound because nothing in a run up to a step depends on the budget: the learning rate is
-fixed or follows the KL (rsl-rl's adaptive schedule), never the number of updates left, and the
-evaluations fall on the same steps. As with every resumed run, the envs' episodes restart and the
-random generators are seeded anew at each sitting (``timing.parts`` in the result counts them), so
-the run is not bit-identical to one trained in one sitting. A budget below what a folder already
-trained is another run, and refused.
+Budgets: a longer budget for the same run resumes it and trains on (a finished run is extended).
+This is sound because no update depends on the budget: the learning rate is fixed or follows the
+KL (rsl-rl's adaptive schedule), never the number of updates left. What differs from a run
+trained in one sitting is what differs for every resumed run: the envs' episodes restart and the
+random generators are seeded anew at each sitting (``timing.parts`` in the result counts them),
+and where the shorter budget was not a multiple of ``evaluation.every_steps`` the later
+evaluations fall that far off the grid. A budget below what a folder already trained is another
+run, and refused.
 """
 
 from __future__ import annotations
@@ -94,6 +95,13 @@ def record_json(config: dict[str, Any], seed: int, steps: int) -> str:
 
 def held(folder: Path) -> Held | None:
     """The run ``folder`` holds, or None if it holds none."""
+    try:
+        return _held(folder)
+    except (KeyError, TypeError, ValueError) as error:  # a record without its config, seed or steps
+        raise RunMismatchError(f"{folder}: its run record lacks or garbles {error}; {RESTART}") from None
+
+
+def _held(folder: Path) -> Held | None:
     has_checkpoint = (folder / CHECKPOINT).is_file()
     if (folder / RESULT).is_file():
         result = _read_json(folder / RESULT)

@@ -76,3 +76,59 @@ def test_the_pixels_files_chain_two_bases_and_a_cycle_of_bases_is_refused(tmp_pa
     (tmp_path / "b.toml").write_text('base = "a.toml"\n')
     with pytest.raises(config.ConfigError, match="a cycle of base files"):
         config.resolve("walker-pixels", tmp_path / "a.toml")
+
+
+def test_every_baseline_config_passes_its_own_checks():
+    bases = {"ppo": "cheetah-joints", "pixels": "cheetah-pixels", "learned-kp-confidence": "cheetah-learned-kp"}
+    for path in sorted(config.config_dir().glob("*.toml")):
+        assert config.prepare(bases.get(path.stem, path.stem), path)["source"] == f"baselines/{path.name}"
+
+
+HOSTILE = [
+    ("algorithm.learning_rate=nan", r"algorithm\.learning_rate = nan: expected a finite number > 0 and <= 1"),
+    ("algorithm.learning_rate=inf", r"algorithm\.learning_rate = inf: expected a finite number"),
+    ("algorithm.learning_rate=-1e-4", r"algorithm\.learning_rate = -0\.0001: expected a finite number > 0"),
+    ('algorithm.learning_rate="3e-4"', r"algorithm\.learning_rate = \"3e-4\": expected a finite number"),
+    ("env.num_envs=0", r"env\.num_envs = 0: expected a whole number from 1 to 1,024"),
+    ("env.num_envs=1000000000", r"env\.num_envs = 1000000000: expected a whole number from 1 to 1,024"),
+    ("env.num_envs=2.5", r"env\.num_envs = 2\.5: expected a whole number"),
+    ("env.num_envs=true", r"env\.num_envs = true: expected a whole number"),
+    ("env.vectorization=fork", r"env\.vectorization = \"fork\": expected one of sync, async"),
+    ("evaluation.every_steps=-100000", r"evaluation\.every_steps = -100000: expected a whole number from 1 up"),
+    ("evaluation.episodes=0", r"evaluation\.episodes = 0: expected a whole number from 1 to 1,000"),
+    ("runner.save_interval=-1", r"runner\.save_interval = -1: expected a whole number from 1 up"),
+    ("runner.num_steps_per_env=0", r"runner\.num_steps_per_env = 0"),
+    ("runner.check_for_nan=1", r"runner\.check_for_nan = 1: expected true or false"),
+    ("algorithm.gamma=-0.99", r"algorithm\.gamma = -0\.99: expected a finite number >= 0 and <= 1"),
+    ("algorithm.gamma=1.5", r"algorithm\.gamma = 1\.5"),
+    ("algorithm.lam=nan", r"algorithm\.lam = nan"),
+    ("algorithm.clip_param=0", r"algorithm\.clip_param = 0: expected a finite number > 0"),
+    ("algorithm.clip_param=-0.2", r"algorithm\.clip_param = -0\.2"),
+    ("algorithm.entropy_coef=-1", r"algorithm\.entropy_coef = -1: expected a finite number >= 0"),
+    ("algorithm.max_grad_norm=0", r"algorithm\.max_grad_norm = 0"),
+    ("algorithm.desired_kl=-inf", r"algorithm\.desired_kl = -inf"),
+    ("algorithm.num_learning_epochs=0", r"algorithm\.num_learning_epochs = 0"),
+    ("algorithm.num_mini_batches=0", r"algorithm\.num_mini_batches = 0"),
+    ("algorithm.num_mini_batches=4001", r"num_mini_batches = 4,001: more minibatches than the 4,000 env steps"),
+    ("algorithm.schedule=cosine", r"algorithm\.schedule = \"cosine\": expected one of fixed, adaptive"),
+    ("algorithm.optimizer=lion", r"algorithm\.optimizer = \"lion\""),
+    ("actor.hidden_dims=[]", r"actor\.hidden_dims = \[\]: expected a list of 1 to 16 layer widths"),
+    ("critic.hidden_dims=[256, -1]", r"critic\.hidden_dims = \[256, -1\]"),
+    ("actor.activation=relu6", r"actor\.activation = \"relu6\""),
+    ("actor.distribution_cfg.init_std=0", r"actor\.distribution_cfg\.init_std = 0"),
+    ("threads.update=0", r"threads\.update = 0: expected a whole number from 1 to 256"),
+    ("runner.num_steps_per_env=1000000", r"env\.num_envs x runner\.num_steps_per_env = 8,000,000 env steps per update"),
+]
+
+
+@pytest.mark.parametrize(("item", "message"), HOSTILE, ids=[item for item, _ in HOSTILE])
+def test_hostile_set_values_are_refused_in_one_line_before_any_work(item, message, tmp_path, capsys):
+    from kpbench.cli import main
+
+    with pytest.raises(config.ConfigError, match=message):
+        config.prepare("walker-joints", overrides=parse_overrides([item]))
+    out = tmp_path / "run"
+    assert main(["train", "walker-joints", "--steps", "4000", "--out", str(out), "--set", item]) == 2
+    [line] = capsys.readouterr().err.splitlines()
+    assert line.startswith("kpbench train: error: ") and "(in baselines/walker-joints.toml or a --set)" in line
+    assert not out.exists()  # no folder, no env, no torch thread started

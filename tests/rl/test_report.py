@@ -1,8 +1,11 @@
 import json
 import shutil
 
+import pytest
+
 from kpbench.cli import main
-from kpbench.rl.report import collect, load_results, plot, report
+from kpbench.fileio import file_sha256
+from kpbench.rl.report import PolicyMismatchError, collect, load_results, plot, report
 
 
 def test_collect_copies_finished_runs_and_report_plots_and_tabulates_them(tiny_run, tmp_path):
@@ -32,7 +35,7 @@ def test_collect_copies_the_policies_a_run_kept_at_shorter_budgets(tiny_run, tmp
     shutil.copytree(out, folder, ignore=shutil.ignore_patterns("rsl_rl", "checkpoint.pt"))
     (folder / "policy-32.onnx").write_bytes(b"the policy at 32 steps")
     data = json.loads((folder / "result.json").read_text())
-    kept = {"env_steps": 32, "policy": "policy-32.onnx", "policy_sha256": "0" * 64}
+    kept = {"env_steps": 32, "policy": "policy-32.onnx", "policy_sha256": file_sha256(folder / "policy-32.onnx")}
     (folder / "result.json").write_text(json.dumps({**data, "policies_at": [kept]}))
     [copied] = collect(tmp_path / "sweep", tmp_path / "baselines")
     assert json.loads(copied.read_text())["policies_at"] == [
@@ -41,6 +44,37 @@ def test_collect_copies_the_policies_a_run_kept_at_shorter_budgets(tiny_run, tmp
     assert (
         tmp_path / "baselines" / "policies" / "cheetah-joints-v0-seed1-32.onnx"
     ).read_bytes() == b"the policy at 32 steps"
+
+
+def _sweep_of_one(tiny_run, tmp_path):
+    out, _ = tiny_run
+    folder = tmp_path / "sweep" / "cheetah-joints-v0" / "seed1"
+    shutil.copytree(out, folder, ignore=shutil.ignore_patterns("rsl_rl", "checkpoint.pt"))
+    return folder
+
+
+def test_collect_refuses_a_policy_that_is_not_the_one_its_result_records(tiny_run, tmp_path, capsys):
+    folder = _sweep_of_one(tiny_run, tmp_path)
+    newer = tmp_path / "sweep" / "cheetah-joints-v0" / "seed2"
+    shutil.copytree(folder, newer)
+    (newer / "policy.onnx").write_bytes((newer / "policy.onnx").read_bytes() + b"\0")  # a newer run's policy
+    assert main(["baselines", "collect", str(tmp_path / "sweep"), "--baselines", str(tmp_path / "baselines")]) == 2
+    [line] = capsys.readouterr().err.splitlines()
+    assert f"{newer / 'policy.onnx'} (sha256 " in line and f"is not the policy {newer / 'result.json'} records" in line
+    assert not (tmp_path / "baselines").exists()  # nothing copied, not even the good run
+
+
+def test_collect_refuses_a_kept_policy_that_differs_and_a_result_without_sha256s(tiny_run, tmp_path):
+    folder = _sweep_of_one(tiny_run, tmp_path)
+    (folder / "policy-32.onnx").write_bytes(b"another policy")
+    data = json.loads((folder / "result.json").read_text())
+    kept = {"env_steps": 32, "policy": "policy-32.onnx", "policy_sha256": data["policy_sha256"]}
+    (folder / "result.json").write_text(json.dumps({**data, "policies_at": [kept]}))
+    with pytest.raises(PolicyMismatchError, match=r"policy-32\.onnx \(sha256 [0-9a-f]{12}\.\.\.\) is not the policy"):
+        collect(tmp_path / "sweep", tmp_path / "baselines")
+    (folder / "result.json").write_text(json.dumps({k: v for k, v in data.items() if k != "policy_sha256"}))
+    with pytest.raises(PolicyMismatchError, match=r"records no policy_sha256 for policy\.onnx"):
+        collect(tmp_path / "sweep", tmp_path / "baselines")
 
 
 def test_report_counts_only_the_newest_version_of_a_task(tiny_run, tmp_path):

@@ -166,7 +166,7 @@ def _interrupt_at_evaluation(monkeypatch, number):
 
 def test_ctrl_c_ends_with_one_line_saying_what_was_kept_and_the_command_that_resumes(tmp_path, capsys, monkeypatch):
     folder = tmp_path / "D"
-    command = ["train", "cheetah-joints", "--steps", "64", "--seed", "2", "--out", str(folder), *TINY_SET]
+    command = ["train", "cheetah-joints", "--steps", "64", "--seed", "2", "--out", str(folder), "--restart", *TINY_SET]
     _interrupt_at_evaluation(monkeypatch, 2)
     with pytest.raises(SystemExit) as stopped:
         main(command)
@@ -197,3 +197,19 @@ def test_ctrl_c_before_the_first_checkpoint_says_nothing_was_kept(tmp_path, caps
     with pytest.raises(training.Interrupted) as interrupted:  # the API's exception is a KeyboardInterrupt
         train("cheetah-joints", 32, 0, folder, overrides=TINY, progress=False)
     assert isinstance(interrupted.value, KeyboardInterrupt) and interrupted.value.kept_steps is None
+
+
+def test_ctrl_c_before_training_begins_leaves_the_folder_and_says_so(tmp_path, capsys, monkeypatch):
+    from kpbench.rl import config
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(config, "prepare", interrupted)
+    with pytest.raises(SystemExit) as stopped:
+        main(["train", "cheetah-joints", "--out", str(tmp_path / "D"), "--restart"])
+    assert stopped.value.code == 130
+    assert capsys.readouterr().err.splitlines() == [
+        f"kpbench train: interrupted; {tmp_path / 'D'} left as it was; run again with: kpbench train cheetah-joints "
+        f"--steps 1000000 --seed 0 --out {shlex.quote(str(tmp_path / 'D'))} --restart"
+    ]

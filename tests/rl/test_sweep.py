@@ -3,6 +3,7 @@ import shutil
 
 import pytest
 
+from kpbench.cli import main
 from kpbench.errors import KpbenchError
 from kpbench.rl.config import ConfigError
 from kpbench.rl.runfolder import RunMismatchError
@@ -47,7 +48,9 @@ def _finished_runs(tiny_run, out, *names):
     return folder
 
 
-def test_a_longer_budget_than_a_finished_run_without_its_checkpoint_stops_the_sweep_before_any_work(tiny_run, tmp_path):
+def test_a_longer_budget_than_a_finished_run_without_its_checkpoint_stops_the_sweep_before_any_work(
+    tiny_run, tmp_path, capsys
+):
     folder = _finished_runs(tiny_run, tmp_path, "result.json", "policy.onnx")  # as a Ray sweep leaves it
     lines = []
     with pytest.raises(RunMismatchError) as refused:
@@ -57,6 +60,11 @@ def test_a_longer_budget_than_a_finished_run_without_its_checkpoint_stops_the_sw
         "1,000,000 steps asked for; train into another --out, or pass --restart to discard it and start over"
     )
     assert not lines and sorted(p.name for p in folder.iterdir()) == ["policy.onnx", "result.json"]
+    tiny_set = ["--set=env.num_envs=2", "--set=runner.num_steps_per_env=16", "--set=algorithm.num_mini_batches=2"]
+    tiny_set += ["--set=algorithm.num_learning_epochs=2", "--set=evaluation.every_steps=32"]
+    command = ["sweep", "--tasks", "cheetah-joints", "--seeds", "1", "--steps", "1000000", "--out", str(tmp_path)]
+    assert main([*command, *tiny_set, "--set=evaluation.episodes=2"]) == 2
+    assert capsys.readouterr().err.splitlines() == [f"kpbench sweep: error: {refused.value}"]
     with pytest.raises(RunMismatchError, match=r"finished at 64 steps, past the 32 steps asked for"):
         plan(["cheetah-joints"], [1], tmp_path, 32, overrides=TINY)
     with pytest.raises(RunMismatchError, match=r"\(algorithm\.gamma=0\.99\).*\(algorithm\.gamma=0\.9\)"):
