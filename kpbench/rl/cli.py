@@ -56,7 +56,7 @@ def _train(args: argparse.Namespace) -> None:
         f"{result['task']['id']} seed {args.seed}: {result['env_steps']:,} env steps in {timing['seconds']:.0f} s "
         f"({timing['env_steps_per_second']} steps/s); evaluation return {final['mean']:.1f} +- {final['std']:.1f}"
     )
-    print(f"wrote {args.out}/result.json, policy.onnx, returns.csv; TensorBoard: tensorboard --logdir {args.out}")
+    print(f"run folder {args.out}: result.json, policy.onnx, returns.csv; TensorBoard: tensorboard --logdir {args.out}")
 
 
 def _train_command(args: argparse.Namespace, restart: bool) -> str:
