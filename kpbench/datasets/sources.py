@@ -1,6 +1,7 @@
-"""Where the frames of a dataset come from: ``random`` actions, random ``pose``s (``pose:full-pitch``:
-upside down too), or a ``policy:PATH`` (an ONNX policy, with action noise). Each source yields
-episodes of frames."""
+"""Where the frames of a dataset come from: ``random`` actions, ``held`` random actions (each kept
+for 5 to 20 steps: the falls and unusual poses that neither fresh random actions nor a policy
+reach), random ``pose``s (``pose:full-pitch``: upside down too), or a ``policy:PATH`` (an ONNX
+policy, with action noise). Each source yields episodes of frames."""
 
 from __future__ import annotations
 
@@ -49,6 +50,35 @@ class RandomActions(Source):
         for _ in range(count):
             _, info = env.reset(seed=int(rng.integers(2**31)))
             yield list(_rollout(env, info, steps, lambda observation: rng.uniform(-1, 1, env.action_space.shape)))
+
+
+class HeldActions(Source):
+    """Uniform random actions, each held for a random 5 to 20 control steps. Actions drawn afresh
+    every step average out, and the robot only jitters; held ones drive a limb to its limit and
+    the walker over, so the frames show falls, splits and the robot lying on its back: the poses
+    on which a detector trained on policies' frames is least tried."""
+
+    name = "held"
+    HOLD = (5, 20)  # control steps an action is held for, inclusive
+
+    def episodes(self, env, rng, count, steps):
+        for _ in range(count):
+            _, info = env.reset(seed=int(rng.integers(2**31)))
+            yield list(_rollout(env, info, steps, self._actor(rng, env.action_space.shape)))
+
+    def _actor(self, rng: np.random.Generator, shape: tuple[int, ...]):
+        """A fresh actor for one episode: the observation is ignored; an action is drawn, then
+        repeated until its hold runs out."""
+        state = {"action": np.zeros(shape), "left": 0}
+
+        def act(observation):
+            if state["left"] == 0:
+                state["action"] = rng.uniform(-1, 1, shape)
+                state["left"] = int(rng.integers(self.HOLD[0], self.HOLD[1] + 1))
+            state["left"] -= 1
+            return state["action"]
+
+        return act
 
 
 class RandomPoses(Source):
@@ -140,10 +170,12 @@ def _rollout(env, info, steps, act, observation=None) -> Iterator[Frame]:
 
 
 def parse(spec: str, noise: float = 0.3) -> Source:
-    """``random``, ``pose``, ``pose:full-pitch``, ``policy:PATH`` (action noise ``noise``) or
+    """``random``, ``held``, ``pose``, ``pose:full-pitch``, ``policy:PATH`` (action noise ``noise``) or
     ``policy:PATH@NOISE`` (its own noise: 0 is the deterministic policy, as evaluated)."""
     if spec == "random":
         return RandomActions()
+    if spec == "held":
+        return HeldActions()
     if spec in ("pose", "pose:full-pitch"):
         return RandomPoses(full_pitch=spec == "pose:full-pitch")
     if spec.startswith("policy:"):
@@ -160,5 +192,5 @@ def parse(spec: str, noise: float = 0.3) -> Source:
             )
         return Policy(path, own_noise)
     raise InvalidArgumentError(
-        f"unknown source {spec!r}: use random, pose, pose:full-pitch, policy:PATH.onnx or policy:PATH.onnx@NOISE"
+        f"unknown source {spec!r}: use random, held, pose, pose:full-pitch, policy:PATH.onnx or policy:PATH.onnx@NOISE"
     )
