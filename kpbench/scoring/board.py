@@ -24,10 +24,21 @@ import numpy as np
 from kpbench import registry, software
 from kpbench.errors import KpbenchError, WriteError
 from kpbench.fileio import file_sha256, write_json_atomic
-from kpbench.scoring import metrics, reading
-from kpbench.scoring.schema import Track, track_of, validate
+from kpbench.scoring import measurement, metrics, policies, reading
+from kpbench.scoring.schema import Track, canonical_results, track_of, validate
 
 REFERENCES_FILE = "references.json"
+# The work one submission may ask for: 30 policies measured to the plan's most episodes. A joints
+# episode takes about 0.3 s on a busy 2-core machine, a learned-kp one up to 6 s.
+BUDGET_EPISODES = 3_000
+
+
+@dataclass(frozen=True)
+class PolicyFile:
+    """What one seed's ``policy`` names: the sha256 of the file, or why it cannot be measured."""
+
+    sha256: str | None
+    problem: str | None = None
 
 
 @dataclass
@@ -36,6 +47,8 @@ class Submission:
     data: dict[str, Any]
     sha256: str
     is_reference: bool = False  # listed in references.json with this sha256 (see the module's docstring)
+    # canonical task id -> one PolicyFile per seed (None where the seed names no policy); set by load
+    policies: dict[str, list[PolicyFile | None]] = field(default_factory=dict)
 
     @property
     def method(self) -> str:
@@ -47,6 +60,15 @@ class Submission:
         """The software versions the submission recorded (empty if none)."""
         return self.data.get("software") or {}
 
+    @property
+    def results(self) -> dict[str, dict[str, Any]]:
+        """Canonical task id -> result: every lookup goes through the canonical id."""
+        return canonical_results(self.data)
+
+    def measurements_needed(self) -> set[tuple[str, str]]:
+        """The distinct (task id, policy sha256) pairs a measurement of this file runs."""
+        return {(task, p.sha256) for task, files in self.policies.items() for p in files if p and p.sha256}
+
 
 @dataclass
 class Rejected:
@@ -56,19 +78,42 @@ class Rejected:
 
 @dataclass
 class Entry:
-    """One method's results in one track."""
+    """One method's measured results in one track."""
 
     submission: Submission
-    scores: dict[str, np.ndarray]  # task id -> normalized score per seed
+    scores: dict[str, np.ndarray]  # task id -> measured normalized score per seed
     env_steps: dict[str, int]
-    verified: dict[str, str] = field(default_factory=dict)  # task id -> verification status
+    claims: dict[str, list[float | None]] = field(default_factory=dict)  # normalized; shown only
+    errors: dict[str, np.ndarray] = field(default_factory=dict)  # standard error of each score
     metrics: dict[str, tuple[float, float, float]] = field(default_factory=dict)
     improvement: tuple[float, float, float] | None = None  # P(this > reference PPO on joints)
 
     @property
-    def all_verified(self) -> bool:
-        """Whether every result of this entry was re-run and agreed with its claim."""
-        return bool(self.verified) and all(v == "verified" for v in self.verified.values())
+    def claimed_mean(self) -> float | None:
+        """The mean normalized claim over the entry's seeds that state one (None if none do):
+        shown beside the measurement, never ranked."""
+        claims = [c for task in sorted(self.claims) for c in self.claims[task] if c is not None]
+        return float(np.mean(claims)) if claims else None
+
+
+@dataclass
+class Unmeasured:
+    """A result the board lists without ranking it: it lacks policies or measurements."""
+
+    submission: Submission
+    task: str
+    track: Track
+    seeds: int
+    claimed_mean: float | None
+    reason: str
+
+
+@dataclass
+class Board:
+    """The scored tracks (entries sorted by IQM, best first) and the results claimed, not measured."""
+
+    tracks: dict[Track, list[Entry]]
+    unmeasured: list[Unmeasured]
 
 
 def references_path(submissions: str | os.PathLike) -> Path:
@@ -142,9 +187,60 @@ def load(paths: list[Path], references: Mapping[str, str] | None = None) -> tupl
             )
         if problems or claim:
             rejected.append(Rejected(path, problems or [claim]))
+            continue
+        submission = Submission(path, data, sha256, references.get(path.name) == sha256)
+        submission.policies = _policy_files(submission)
+        if problems := _work_problems(submission):
+            rejected.append(Rejected(path, problems))
         else:
-            accepted.append(Submission(path, data, sha256, references.get(path.name) == sha256))
+            accepted.append(submission)
     return accepted, rejected
+
+
+def _policy_files(submission: Submission) -> dict[str, list[PolicyFile | None]]:
+    """Each result's seeds' policy files (read once here, for their sha256)."""
+    found: dict[str, list[PolicyFile | None]] = {}
+    for task_id, result in submission.results.items():
+        files: list[PolicyFile | None] = []
+        for entry in result["seeds"]:
+            if "policy" not in entry:
+                files.append(None)
+                continue
+            try:
+                data = policies.read_policy(submission.path, entry["policy"], submission.is_reference)
+                files.append(PolicyFile(hashlib.sha256(data).hexdigest()))
+            except policies.PolicyPathError as error:
+                files.append(PolicyFile(None, str(error)))
+        found[task_id] = files
+    return found
+
+
+def _work_problems(submission: Submission) -> list[str]:
+    """Why measuring ``submission`` would be refused before any run: one policy file standing
+    for several training seeds of one result, or more work than ``BUDGET_EPISODES``
+    (kpbench's reference submissions are exempt: they are measured once, by the maintainers)."""
+    name = submission.path.name
+    found = []
+    for task_id, files in submission.policies.items():
+        seeds = submission.results[task_id]["seeds"]
+        first: dict[str, int] = {}
+        for entry, policy in zip(seeds, files):
+            if policy is None or policy.sha256 is None:
+                continue
+            if policy.sha256 in first:
+                found.append(
+                    f"{name}: results.{task_id}: seeds {first[policy.sha256]} and {entry['seed']} ship the "
+                    "same policy file (one sha256); a seed is an independent training run: ship each seed's own"
+                )
+            first.setdefault(policy.sha256, entry["seed"])
+    episodes = len(submission.measurements_needed()) * measurement.DEFAULT_PLAN.most
+    if episodes > BUDGET_EPISODES and not submission.is_reference:
+        found.append(
+            f"{name}: asks for up to {episodes:,} measured episodes ({len(submission.measurements_needed())} "
+            f"policies x {measurement.DEFAULT_PLAN.most}); a submission gets at most {BUDGET_EPISODES:,}: "
+            "split it into several files"
+        )
+    return found
 
 
 def _joints_twin(task_id: str) -> str:
@@ -154,45 +250,91 @@ def _joints_twin(task_id: str) -> str:
     return registry.spec(f"{task.domain}-joints-{task.background}").id
 
 
-def score(
-    submissions: list[Submission], verification: dict[str, dict[str, str]], reps: int = metrics.BOOTSTRAP_REPS
-) -> dict[Track, list[Entry]]:
-    """Tracks -> entries sorted by IQM (best first). ``verification``: submission sha256 -> task
-    id -> status. The probability of improvement compares each entry with the reference PPO
-    (the submissions ``load`` found listed as references) on the joints twins of its tasks, same
-    budget track."""
+def measured(submission: Submission, task_id: str, records: measurement.Records) -> tuple[np.ndarray, np.ndarray] | str:
+    """The measured mean return of each seed of a result and its standard error, or why the
+    result is not measured (a seed without a policy, a policy that cannot be read or run, a
+    record that fails ``measurement.problems``, or no measurement yet)."""
+    seeds = [entry["seed"] for entry in submission.results[task_id]["seeds"]]
+    files = submission.policies.get(task_id) or [None] * len(seeds)  # none known: as if none shipped
+    if all(f is None for f in files):
+        return "no policies: claims only"
+    means, errors = [], []
+    for seed, policy in zip(seeds, files):
+        if policy is None:
+            return f"seed {seed} ships no policy"
+        if policy.sha256 is None:
+            return f"seed {seed}: {policy.problem}"
+        name = measurement.key(task_id, policy.sha256)
+        record = records.measurements.get(name)
+        if record is None:
+            failure = records.failures.get(name)
+            if failure is not None:
+                return f"seed {seed}: its policy could not be measured: {failure.get('error')}"
+            return f"seed {seed}: not measured yet (maintainers: {measurement.MEASURE})"
+        if problems := measurement.problems(name, record):
+            return f"seed {seed}: its measurement record fails a check ({problems[0]}); re-measure it"
+        means.append(record["mean"])
+        errors.append(record["standard_error"])
+    return np.asarray(means, dtype=float), np.asarray(errors, dtype=float)
+
+
+def score(submissions: list[Submission], records: measurement.Records, reps: int = metrics.BOOTSTRAP_REPS) -> Board:
+    """The board: per track, the entries sorted by IQM (best first), scored by ``records``'
+    measurements only; results lacking them go to ``Board.unmeasured``. The probability of
+    improvement compares each entry with the reference PPO's measurements (the submissions
+    ``load`` found listed as references) on the joints twins of its tasks, same budget track."""
     tracks: dict[Track, dict[str, Entry]] = {}
+    unmeasured = []
     for submission in submissions:
-        for task_id, result in submission.data["results"].items():
+        for task_id, result in submission.results.items():
             task = registry.spec(task_id)
             track = track_of(task, result["env_steps"])
+            claims = [s["return"] for s in result["seeds"] if "return" in s]
+            claimed_mean = float(np.mean(metrics.normalize(claims))) if claims else None
+            found = measured(submission, task_id, records)
+            if isinstance(found, str):
+                unmeasured.append(Unmeasured(submission, task_id, track, len(result["seeds"]), claimed_mean, found))
+                continue
             entry = tracks.setdefault(track, {}).setdefault(submission.sha256, Entry(submission, {}, {}))
-            entry.scores[task.id] = metrics.normalize([s["return"] for s in result["seeds"]])
-            entry.env_steps[task.id] = result["env_steps"]
-            entry.verified[task.id] = verification.get(submission.sha256, {}).get(task.id, "not verified")
+            entry.scores[task_id] = metrics.normalize(found[0])
+            entry.errors[task_id] = metrics.normalize(found[1])
+            entry.claims[task_id] = [
+                None if "return" not in s else float(metrics.normalize([s["return"]])[0]) for s in result["seeds"]
+            ]
+            entry.env_steps[task_id] = result["env_steps"]
     references = [s for s in submissions if s.is_reference]
     board: dict[Track, list[Entry]] = {}
-    for track in sorted(tracks, key=lambda t: (t.family != "black", t.observation, t.family, t.budget)):
+    for track in sorted(tracks, key=_track_order):
         entries = list(tracks[track].values())
         for entry in entries:
             tasks = sorted(entry.scores)
             entry.metrics = metrics.aggregate([entry.scores[t] for t in tasks], reps=reps)
-            entry.improvement = _improvement(entry, tasks, references, track, reps)
+            entry.improvement = _improvement(entry, tasks, references, records, track, reps)
         board[track] = sorted(entries, key=lambda e: (-e.metrics["IQM"][0], e.submission.method))
-    return board
+    unmeasured.sort(key=lambda u: (_track_order(u.track), u.submission.method, u.submission.path.name, u.task))
+    return Board(board, unmeasured)
 
 
-def _improvement(entry: Entry, tasks: list[str], references: list[Submission], track: Track, reps: int):
+def _track_order(track: Track) -> tuple:
+    return (track.family != "black", track.observation, track.family, track.budget)
+
+
+def _improvement(
+    entry: Entry, tasks: list[str], references: list[Submission], records: measurement.Records, track: Track, reps: int
+):
     """P(entry > reference PPO on joints), over the tasks whose joints twin a reference submission
-    has in the same budget track."""
+    has measured in the same budget track."""
     pairs = []
     for task_id in tasks:
         twin_id = _joints_twin(task_id)
-        twins = [r.data["results"][twin_id] for r in references if twin_id in r.data["results"]]
-        same_budget = [t for t in twins if track_of(registry.spec(twin_id), t["env_steps"]).budget == track.budget]
-        if same_budget:
-            twin = same_budget[0]
-            pairs.append((entry.scores[task_id], metrics.normalize([s["return"] for s in twin["seeds"]])))
+        for reference in references:
+            twin = reference.results.get(twin_id)
+            if twin is None or track_of(registry.spec(twin_id), twin["env_steps"]).budget != track.budget:
+                continue
+            found = measured(reference, twin_id, records)
+            if not isinstance(found, str):
+                pairs.append((entry.scores[task_id], metrics.normalize(found[0])))
+                break
     if not pairs:
         return None
     x, y = [p[0] for p in pairs], [p[1] for p in pairs]

@@ -1,10 +1,9 @@
-"""``kpbench score`` (also ``python leaderboard/score.py``): validate, optionally verify, score
-and render the leaderboard."""
+"""``kpbench score`` (also ``python leaderboard/score.py``): validate, optionally measure, score
+and render the leaderboard; or audit its measurements (``--audit``)."""
 
 from __future__ import annotations
 
 import argparse
-import contextlib
 import sys
 import tempfile
 from pathlib import Path
@@ -16,31 +15,48 @@ class RejectedSubmissions(KpbenchError):
     """Some submissions were rejected (the rest were scored)."""
 
 
+class AuditFailed(KpbenchError):
+    """Some measurement records do not reproduce or fail a check."""
+
+
 SUBMISSIONS = Path("leaderboard", "submissions")
 
 
 def run(
     files: list[str],
     out: str | None = None,
-    verify: bool = False,
-    episodes: int = 10,
+    measure: bool = False,
     reps: int | None = None,
     submissions: str | None = None,
-    reuse: bool = True,
+    audit: bool = False,
+    sample: int | None = None,
+    plan=None,
+    limits=None,
+    tasks: list[str] | None = None,
 ) -> None:
     """Scores ``files`` (default: every JSON in ``submissions``, default ``leaderboard/submissions``)
     into the board at ``out`` (default: the folder above ``submissions``). Given ``files`` and no
     ``out``, only checks them: prints their tables and writes nothing, so checking a file never
     replaces the published board. References are the files ``references.json`` above
-    ``submissions`` lists; verification marks are read from that folder and from ``out``;
-    ``verify`` re-runs the policies (those of results verified already, unchanged, only without
-    ``reuse``) and writes the marks to ``out`` (to a temporary folder when only checking)."""
-    from kpbench.scoring import board, render
-    from kpbench.scoring import verify as verification
+    ``submissions`` lists; measurements are read from ``measurements.json`` in that folder and
+    in ``out``. ``measure`` measures the policies that lack a measurement (``plan``, ``limits``:
+    ``measurement.DEFAULT_PLAN``, ``sandbox.DEFAULT_LIMITS``) and records them in ``out`` (in a
+    temporary folder when only checking), only those of ``tasks`` if given; the board itself
+    never runs a policy. ``audit``
+    checks the records instead (``sample`` episodes re-run; every one if None) and writes nothing."""
+    from kpbench.scoring import board, measurement, render
     from kpbench.scoring.metrics import BOOTSTRAP_REPS
 
     if reps is not None and reps <= 0:
         raise KpbenchError(f"--reps must be positive, got {reps}")
+    if sample is not None and (sample <= 0 or not audit):
+        raise KpbenchError(f"--sample needs --audit and a positive count, got {sample}")
+    if tasks and not measure:
+        raise KpbenchError("--task picks what --measure measures; add --measure")
+    if tasks:
+        from kpbench import registry
+
+        tasks = [registry.spec(t).id for t in tasks]
     folder = Path(submissions) if submissions else SUBMISSIONS
     check_only = bool(files) and out is None
     out_dir = folder.parent if out is None else Path(out)
@@ -51,34 +67,67 @@ def run(
     for r in rejected:
         for problem in r.problems:
             print(f"rejected: {problem}", file=sys.stderr)
-    marks = verification.load_marks([folder.parent] if check_only else [folder.parent, out_dir])
-    marks_dir = tempfile.TemporaryDirectory() if verify and check_only else contextlib.nullcontext(out_dir)
-    with marks_dir as where_marks_go:
-        cache = (
-            verification.verify(accepted, Path(where_marks_go), episodes, marks=marks, reuse=reuse) if verify else marks
-        )
-    scored = board.score(
-        accepted, verification.statuses(cache, accepted), reps=BOOTSTRAP_REPS if reps is None else reps
-    )
+    records = measurement.load(folder.parent)
+    if audit:
+        _audit(accepted, records, sample, folder.parent)
+        return
+    if not check_only:
+        records = measurement.load(out_dir).merged(records)
+    if measure:
+        with tempfile.TemporaryDirectory() as temporary:
+            records = measurement.measure_submissions(
+                accepted,
+                records,
+                temporary if check_only else out_dir,
+                plan or measurement.DEFAULT_PLAN,
+                limits or _default_limits(),
+                prune=not files,
+                tasks=tasks,
+            )
+    scored = board.score(accepted, records, reps=BOOTSTRAP_REPS if reps is None else reps)
     warnings = board.simulator_warnings(accepted)
     for warning in warnings:
         print(f"warning: {warning}", file=sys.stderr)
     if check_only:
         print(render.tables(scored), end="")
         print(
-            f"checked {len(accepted)} submission(s) in {len(scored)} track(s); wrote nothing (--out DIR writes a board)"
+            f"checked {len(accepted)} submission(s) in {len(scored.tracks)} track(s); wrote nothing "
+            "(--out DIR writes a board)"
         )
         where = "above"
     else:
         written = render.write(scored, rejected, out_dir, warnings)
-        print(f"scored {len(accepted)} submission(s) in {len(scored)} track(s); wrote {', '.join(map(str, written))}")
+        print(
+            f"scored {len(accepted)} submission(s) in {len(scored.tracks)} track(s); "
+            f"wrote {', '.join(map(str, written))}"
+        )
         where = f"above and in {out_dir}/README.md"
     if rejected:
         raise RejectedSubmissions(f"{len(rejected)} submission(s) rejected (reasons {where})")
 
 
+def _default_limits():
+    from kpbench.scoring import sandbox
+
+    return sandbox.DEFAULT_LIMITS
+
+
+def _audit(accepted, records, sample: int | None, folder: Path) -> None:
+    from kpbench.scoring import audit
+
+    findings = audit.audit(accepted, records, sample)
+    for finding in findings:
+        print(f"audit: {finding}", file=sys.stderr)
+    checked = len(records.measurements)
+    if findings:
+        bad = len({f.key for f in findings})
+        raise AuditFailed(f"{bad} of {checked} measurement record(s) in {folder} fail the audit (reasons above)")
+    what = "every recorded episode" if sample is None else f"a sample of {sample} episode(s)"
+    print(f"audit: {checked} measurement record(s) pass the checks; {what} re-run and reproduced")
+
+
 def _score(args: argparse.Namespace) -> None:
-    run(args.files, args.out, args.verify, args.episodes, args.reps, args.submissions, not args.rerun_all)
+    run(args.files, args.out, args.measure, args.reps, args.submissions, args.audit, args.sample, tasks=args.task)
 
 
 def _reference(args: argparse.Namespace) -> None:
@@ -95,8 +144,9 @@ def add_commands(commands) -> None:
     p = commands.add_parser(
         "score",
         help="validate and score submissions into the leaderboard",
-        description="Validate every submission (all problems at once), optionally re-evaluate their ONNX "
-        "policies, score tracks with rliable's metrics, and write README.md, index.html and plots/.",
+        description="Validate every submission (all problems at once), optionally measure their ONNX "
+        "policies, score tracks by kpbench's own measurements with rliable's metrics, and write README.md, "
+        "index.html and plots/; or audit the recorded measurements.",
     )
     p.add_argument(
         "files",
@@ -108,7 +158,7 @@ def add_commands(commands) -> None:
         "--submissions",
         metavar="DIR",
         help=f"folder of submissions to score when no files are given (default {SUBMISSIONS}); "
-        "references (references.json) and verification marks are read from the folder above it",
+        "references (references.json) and measurements (measurements.json) are read from the folder above it",
     )
     p.add_argument(
         "--out",
@@ -116,18 +166,30 @@ def add_commands(commands) -> None:
         help="where to write the board (default: the folder above --submissions, leaderboard; "
         "with FILES, nothing is written unless --out is given)",
     )
-    p.add_argument("--verify", action="store_true", help="re-run submitted ONNX policies on held-out seeds")
     p.add_argument(
-        "--rerun-all",
+        "--measure",
         action="store_true",
-        help="with --verify, re-run every result, also those verified before with the same seeds, claims "
-        "and policy files (by default they keep their marks: the re-run is deterministic)",
+        help="measure the ONNX policies that lack a measurement (fresh OS-entropy seeds, 30 to 100 episodes "
+        "each) and record them in measurements.json; stored measurements are kept while the policy file "
+        "is unchanged",
     )
     p.add_argument(
-        "--episodes",
+        "--task",
+        action="append",
+        metavar="ID",
+        help="with --measure, measure only the results on this task (repeatable): a board's measurements in parts",
+    )
+    p.add_argument(
+        "--audit",
+        action="store_true",
+        help="check every measurement record and re-run its recorded episodes (exactly equal on the same kind "
+        "of CPU, within a stated tolerance elsewhere); exit 2 with one line per bad record; writes nothing",
+    )
+    p.add_argument(
+        "--sample",
         type=int,
-        default=10,
-        help="first batch of episodes per policy when verifying (default 10; more, up to 50, while the mean is noisy)",
+        metavar="N",
+        help="with --audit, re-run only N recorded episodes drawn at random (default: all of them)",
     )
     p.add_argument(
         "--reps",

@@ -13,6 +13,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -46,17 +47,17 @@ class Limits:
 DEFAULT_LIMITS = Limits()
 
 
-def episode_returns(
-    task_id: str, policy: bytes, episodes: int, seed: int, limits: Limits = DEFAULT_LIMITS
-) -> np.ndarray:
-    """The returns of ``episodes`` episodes (episode i seeded ``seed + i``) of the ONNX model
-    ``policy`` on ``task_id``, run in a worker under ``limits``; raises ``SandboxError`` with the
-    reason when the run fails."""
+def episode_returns(task_id: str, policy: bytes, seeds: Sequence[int], limits: Limits = DEFAULT_LIMITS) -> np.ndarray:
+    """The returns of one episode per seed (episode i reset with ``seeds[i]``), in that order, of
+    the ONNX model ``policy`` on ``task_id``, run in a worker under ``limits``; raises
+    ``SandboxError`` with the reason when the run fails."""
+    seeds = [int(s) for s in seeds]
+    episodes = len(seeds)
     with tempfile.TemporaryDirectory(prefix="kpbench-sandbox-") as folder:
         # the worker sees only this copy: the file it was given cannot be swapped under it, and
         # onnxruntime refuses external data outside the model's folder, so nothing else is read
         Path(folder, POLICY_FILE).write_bytes(policy)
-        request = {"task": task_id, "episodes": episodes, "seed": seed, "memory_bytes": limits.memory_bytes}
+        request = {"task": task_id, "seeds": seeds, "memory_bytes": limits.memory_bytes}
         Path(folder, REQUEST_FILE).write_text(json.dumps(request))
         seconds = limits.seconds(episodes)
         worker = subprocess.Popen(
@@ -120,16 +121,28 @@ def _one_line(error: BaseException) -> str:
     return f"{type(error).__name__}: {text[0][:300]}" if text else type(error).__name__
 
 
+def _returns(task_id: str, seeds: list[int]) -> list[float]:
+    """One episode per seed of the policy in this folder, returns at full precision."""
+    from kpbench.rl.evaluate import run_episodes
+    from kpbench.rl.policy import OnnxPolicy
+    from kpbench.vector import make_vec
+
+    policy = OnnxPolicy(POLICY_FILE)
+    envs = make_vec(task_id, len(seeds), "sync")
+    try:
+        policy.check_task(task_id, int(np.prod(envs.single_observation_space.shape)))
+        return [float(r) for r in run_episodes(envs, policy, seeds)]
+    finally:
+        envs.close()
+
+
 def _work(folder: Path) -> None:
     """The worker: caps its own address space, runs the episodes, writes the returns or the reason."""
     request = json.loads((folder / REQUEST_FILE).read_text())
     memory = int(request["memory_bytes"])
     resource.setrlimit(resource.RLIMIT_AS, (memory, memory))
     try:
-        from kpbench.rl.evaluate import evaluate_onnx
-
-        report = evaluate_onnx(request["task"], POLICY_FILE, int(request["episodes"]), int(request["seed"]))
-        outcome = {"returns": report["returns"]}
+        outcome = {"returns": _returns(request["task"], [int(s) for s in request["seeds"]])}
     except MemoryError:
         outcome = {"error": f"the policy needed more than the {memory / 2**30:g} GiB memory limit"}
     except Exception as error:  # whatever a policy makes onnxruntime or the env raise is its reason

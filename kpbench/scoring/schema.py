@@ -1,45 +1,60 @@
-"""The leaderboard's submission format (schema version 1) and its validation.
+"""The leaderboard's submission format (schema version 2) and its validation.
 
 A submission is one JSON file (``leaderboard/submissions/*.json``; a full example is
 ``leaderboard/example_submission.json``)::
 
-    {"schema_version": 1, "method": "...", "authors": ["..."], "code_url": "https://...",
+    {"schema_version": 2, "method": "...", "authors": ["..."], "code_url": "https://...",
      "description": "...",
      "software": {"mujoco": "4.0.1", "dm_control": "1.0.52", ...},  (optional)
      "results": {
         "walker-learned-kp-v2": {
            "env_steps": 1000000,
-           "seeds": [{"seed": 0, "return": 702.4,
-                      "policy": "policies/walker-0.onnx",           (optional, relative to the file)
+           "seeds": [{"seed": 0,
+                      "policy": "policies/walker-0.onnx",           (relative to the file; ranked only with it)
+                      "return": 702.4,                              (optional: the submitter's claim)
                       "curve": [[100000, 210.0], [200000, 350.2]]}, (optional)
                      ...]},
         "walker-learned-kp-textured-heldout-v2": {"trained_on": "walker-learned-kp-textured-v2", ...}}}
+
+What the board ranks is kpbench's own measurement of each seed's ``policy``
+(``kpbench.scoring.measurement``); ``return``, the submitter's own mean evaluation return, is
+shown beside it and used for nothing else. Version 2 made ``return`` optional (version 1 ranked
+it); a version-1 file is refused with the fix.
+
+Task ids: each names one of kpbench's built-in tasks (``built_in_problem``: a plug-in's tasks
+are usable through ``kpbench.make`` but never ranked, so the board does not depend on what its
+scorer has installed), in its versioned spelling; two spellings of one task in one file (such
+as ``walker-joints-v0`` and ``walker-joints-black-v0``) are refused, naming both, and everything
+after validation looks results up by the canonical id (``canonical_results``).
 
 ``software`` (optional, recommended): the versions the results were made with, as
 ``kpbench.software.versions()`` gives them; the board shows each entry's MuJoCo and dm_control and
 warns where they differ from the reference entries' (a MuJoCo release can change the dynamics).
 
-``return``: the mean evaluation return of that training seed (dm_control scale, 0-1000). Results on
-``*-textured-heldout`` ids form the generalization track and must say ``trained_on`` the
-``*-textured`` twin. ``reference`` (optional, boolean) is kpbench's own: the board accepts
-``true`` only from the files ``leaderboard/references.json`` lists (``board.load``). Text fields,
-lists and counts have limits (``TEXT_LIMITS``, ``MAX_*`` below) so that no file can stall the
-board; ``kpbench.scoring.reading`` limits the file itself. ``validate`` reports every problem at
-once (the first ``MAX_PROBLEMS``), each naming the file and field.
+Results on ``*-textured-heldout`` ids form the generalization track and must say ``trained_on``
+the ``*-textured`` twin. Within one result, each seed names its own policy file: a seed is an
+independent training run (``board.load`` also refuses two seeds whose files have one sha256).
+``reference`` (optional, boolean) is kpbench's own: the board accepts ``true`` only from the
+files ``leaderboard/references.json`` lists (``board.load``). Text fields, lists and counts have
+limits (``TEXT_LIMITS``, ``MAX_*`` below) so that no file can stall the board;
+``kpbench.scoring.reading`` limits the file itself. ``validate`` reports every problem at once
+(the first ``MAX_PROBLEMS``), each naming the file and field.
 """
 
 from __future__ import annotations
 
 import math
+import os
 import re
 from dataclasses import dataclass
 from typing import Any
 
 from kpbench import registry
 from kpbench.errors import UnknownTaskError
+from kpbench.observations import BUILT_IN
 from kpbench.spec import BUDGETS
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 MIN_SEEDS = 3
 MAX_RETURN = 1000.0
 # Budget tracks (kpbench.spec.BUDGETS): a result goes to the smallest whose limit holds its env steps.
@@ -91,6 +106,23 @@ def track_of(task: registry.TaskSpec, env_steps: int) -> Track:
     return Track(task.observation, FAMILIES[task.background], budget_track(env_steps) or "over budget")
 
 
+def built_in_problem(task: registry.TaskSpec) -> str | None:
+    """Why ``task`` cannot be a leaderboard track (None if it can): only kpbench's built-in
+    observations are ranked."""
+    if task.observation in {provider.name for provider in BUILT_IN}:
+        return None
+    return (
+        f"{task.id} is a plug-in's task (observation {task.observation!r}); the board ranks "
+        "kpbench's built-in tasks only (`kpbench list`)"
+    )
+
+
+def canonical_results(data: dict[str, Any]) -> dict[str, Any]:
+    """A valid submission's results keyed by canonical task id (``validate`` refuses two
+    spellings of one task, so none is lost)."""
+    return {registry.spec(task_id).id: result for task_id, result in data["results"].items()}
+
+
 def _type_name(kind) -> str:
     return {int: "an integer", str: "a string", list: "a list", dict: "an object", float: "a number"}[kind]
 
@@ -139,7 +171,12 @@ def validate(data: Any, source: str) -> list[str]:
             if message:
                 problem(key, message)
     if data.get("schema_version") not in (None, SCHEMA_VERSION) and isinstance(data.get("schema_version"), int):
-        problem("schema_version", f"is {data['schema_version']}; this scorer reads version {SCHEMA_VERSION}")
+        fix = "; set it to 2: claims are optional now and the board ranks its own measurements"
+        problem(
+            "schema_version",
+            f"is {data['schema_version']}; this scorer reads version {SCHEMA_VERSION}"
+            + (fix if data["schema_version"] == 1 else ""),
+        )
     if isinstance(data.get("authors"), list):
         _validate_authors(data["authors"], problem)
     if "reference" in data and not isinstance(data["reference"], bool):
@@ -151,9 +188,20 @@ def validate(data: Any, source: str) -> list[str]:
             problem("results", "no results; give at least one task id")
         if len(data["results"]) > MAX_TASKS:
             problem("results", f"{len(data['results'])} tasks; at most {MAX_TASKS}")
+        spellings: dict[str, str] = {}
         for task_id, result in list(data["results"].items())[:MAX_TASKS]:
             field = f"results.{_key(task_id)}"
-            _validate_result(task_id, result, lambda name, message, f=field: problem(f"{f}.{name}", message))
+            canonical = _validate_result(
+                task_id, result, lambda name, message, f=field: problem(f"{f}.{name}", message)
+            )
+            if canonical in spellings:
+                problem(
+                    field,
+                    f"{_key(task_id)} and {_key(spellings[canonical])} are one task, {canonical}; "
+                    "give each task once, under its id",
+                )
+            elif canonical is not None:
+                spellings[canonical] = task_id
     if len(problems) > MAX_PROBLEMS:
         more = len(problems) - MAX_PROBLEMS
         problems = [*problems[:MAX_PROBLEMS], f"{source}: ... and {more:,} more problem(s); fix these first"]
@@ -194,7 +242,8 @@ def _validate_software(software: Any, problem) -> None:
             )
 
 
-def _validate_result(task_id: str, result: Any, problem) -> None:
+def _validate_result(task_id: str, result: Any, problem) -> str | None:
+    """Checks one result; returns its task's canonical id (None if the id is unknown)."""
     task = None
     if len(task_id) > MAX_ID_LENGTH:
         problem("task", f"a task id of {len(task_id):,} characters; kpbench's ids are at most {MAX_ID_LENGTH}")
@@ -210,9 +259,12 @@ def _validate_result(task_id: str, result: Any, problem) -> None:
             problem("task", f"give the versioned id, {task.id}")
         elif task.version != registry.newest(task).version:
             problem("task", f"version {task.version} is not current; re-run on {registry.newest(task).id}")
+        if message := built_in_problem(task):
+            problem("task", message)
+    canonical = None if task is None else task.id
     if not isinstance(result, dict):
         problem("", "must be an object with env_steps and seeds")
-        return
+        return canonical
     steps = result.get("env_steps")
     if steps is None:
         problem("env_steps", "missing field")
@@ -222,7 +274,8 @@ def _validate_result(task_id: str, result: Any, problem) -> None:
         problem("env_steps", f"{steps:,} is above the largest track's limit ({max(BUDGETS.values()):,})")
     if task is not None and task.background == "textured-heldout":
         twin = task.id.replace("-textured-heldout-", "-textured-")
-        if result.get("trained_on") != twin:
+        trained_on = result.get("trained_on")
+        if not (isinstance(trained_on, str) and _canonical(trained_on) == twin):
             problem(
                 "trained_on",
                 f"generalization results must be trained on {twin}, got {_shown(result.get('trained_on'))}",
@@ -230,23 +283,41 @@ def _validate_result(task_id: str, result: Any, problem) -> None:
     seeds = result.get("seeds")
     if seeds is None:
         problem("seeds", "missing field")
-        return
+        return canonical
     if not isinstance(seeds, list):
         problem("seeds", f"must be a list, got {type(seeds).__name__}")
-        return
+        return canonical
     if len(seeds) < MIN_SEEDS:
         problem("seeds", f"{len(seeds)} seed(s); at least {MIN_SEEDS} are required (5 or more recommended)")
     if len(seeds) > MAX_SEEDS:
         problem("seeds", f"{len(seeds)} seeds; at most {MAX_SEEDS}")
-        return
+        return canonical
     seen: set = set()
+    files: dict[str, int] = {}
     for i, entry in enumerate(seeds):
         _validate_seed(entry, seen, lambda field, message, i=i: problem(f"seeds[{i}].{field}", message))
+        policy = entry.get("policy") if isinstance(entry, dict) else None
+        if isinstance(policy, str) and len(policy) <= MAX_PATH_LENGTH:
+            name = os.path.normpath(policy)
+            if name in files:
+                problem(
+                    f"seeds[{i}].policy",
+                    f"the file seeds[{files[name]}] names; a seed is an independent training run: ship its own policy",
+                )
+            files.setdefault(name, i)
+    return canonical
+
+
+def _canonical(task_id: str) -> str | None:
+    try:
+        return registry.spec(task_id).id
+    except UnknownTaskError:
+        return None
 
 
 def _validate_seed(entry: Any, seen: set, problem) -> None:
     if not isinstance(entry, dict):
-        problem("", "must be an object with seed and return")
+        problem("", "must be an object with seed and policy")
         return
     seed, value = entry.get("seed"), entry.get("return")
     if seed is None:
@@ -258,7 +329,7 @@ def _validate_seed(entry: Any, seen: set, problem) -> None:
     else:
         seen.add(seed)
     if value is None:
-        problem("return", "missing field")
+        pass  # the claim is optional: the board ranks its own measurement
     elif not isinstance(value, (int, float)) or isinstance(value, bool):
         problem("return", f"must be a number, got {_shown(value)}")
     elif isinstance(value, float) and math.isnan(value):

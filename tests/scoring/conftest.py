@@ -1,15 +1,19 @@
+import hashlib
 import json
+from pathlib import Path
 
+import numpy as np
 import pytest
 
-from kpbench.scoring import board
+from kpbench import registry
+from kpbench.scoring import board, measurement
 
 
 def submission(method="PPO", results=None, steps=1_000_000, **extra) -> dict:
     """A valid submission: ``results`` maps task ids to per-seed returns."""
     results = results or {"cheetah-joints-v0": [500.0, 520.0, 480.0], "walker-joints-v0": [700.0, 650.0, 800.0]}
     return {
-        "schema_version": 1,
+        "schema_version": 2,
         "method": method,
         "authors": ["A. Author"],
         "code_url": "https://example.org/code",
@@ -51,3 +55,33 @@ def reference(write):
         return path
 
     return reference
+
+
+def constant_record(task_id: str, sha256: str, mean: float, episodes: int = 3) -> dict:
+    """A measurement record of a policy whose every episode returns ``mean``, under a plan of
+    ``episodes`` episodes: consistent, as a measurement makes it (the board's tests need no run)."""
+    plan = measurement.Plan(first=episodes, most=episodes)
+    return measurement.measure(task_id, sha256, lambda seeds: np.full(len(seeds), float(mean)), plan)
+
+
+@pytest.fixture
+def measured(write, reference, tmp_path):
+    """Writes a submission whose every seed ships a policy file of its own, and records a
+    measurement of each in ``tmp_path``/measurements.json: ``means`` (task -> per-seed measured
+    means; default: the claims)."""
+
+    def measured(name: str, data: dict, means: dict | None = None, is_reference: bool = False):
+        records = measurement.load(tmp_path)
+        for task_id, result in data["results"].items():
+            canonical = registry.spec(task_id).id
+            values = (means or {}).get(task_id) or [s["return"] for s in result["seeds"]]
+            for entry, mean in zip(result["seeds"], values):
+                content = f"{name} {canonical} {entry['seed']}".encode()
+                entry["policy"] = f"{Path(name).stem}-{canonical}-{entry['seed']}.onnx"
+                write(entry["policy"], content)
+                sha256 = hashlib.sha256(content).hexdigest()
+                records.measurements[measurement.key(canonical, sha256)] = constant_record(canonical, sha256, mean)
+        records.save(tmp_path)
+        return (reference if is_reference else write)(name, data)
+
+    return measured

@@ -1,3 +1,4 @@
+import dataclasses
 import hashlib
 import json
 from pathlib import Path
@@ -5,9 +6,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from kpbench import registry
 from kpbench.cli import main
 from kpbench.errors import KpbenchError
-from kpbench.scoring import board, metrics
+from kpbench.scoring import board, measurement, metrics
 from kpbench.scoring import cli as scoring_cli
 
 from .conftest import load, submission
@@ -21,17 +23,17 @@ def _digests(folder):
     }
 
 
-def test_scores_tracks_sorted_by_iqm_with_the_probability_of_improvement(write, reference):
-    ppo = reference("ppo.json", submission("PPO"))
-    better = write(
+def test_scores_tracks_sorted_by_iqm_with_the_probability_of_improvement(measured, tmp_path):
+    ppo = measured("ppo.json", submission("PPO"), is_reference=True)
+    better = measured(
         "better.json",
         submission("Better", {"cheetah-joints-v0": [800.0, 850, 900], "walker-joints-v0": [900.0, 950, 920]}),
     )
-    learned = write("kp.json", submission("KP", {"cheetah-learned-kp-v2": [300.0, 400, 500]}))
+    learned = measured("kp.json", submission("KP", {"cheetah-learned-kp-v2": [300.0, 400, 500]}))
     accepted, rejected = load(ppo, better, learned)
     assert not rejected
-    scored = board.score(accepted, {}, reps=200)
-    tracks = {track.name: entries for track, entries in scored.items()}
+    scored = board.score(accepted, measurement.load(tmp_path), reps=200)
+    tracks = {track.name: entries for track, entries in scored.tracks.items()}
     assert list(tracks) == ["joints · black · 1M", "learned-kp · black · 1M"]
     joints = tracks["joints · black · 1M"]
     assert [e.submission.method for e in joints] == ["Better", "PPO"]
@@ -43,8 +45,8 @@ def test_scores_tracks_sorted_by_iqm_with_the_probability_of_improvement(write, 
     assert kp.improvement[0] == pytest.approx(1.5 / 9) and np.allclose(kp.scores["cheetah-learned-kp-v2"], [30, 40, 50])
 
 
-def test_a_broken_submission_is_listed_and_never_stops_the_others(write, tmp_path, capsys):
-    write("good.json", submission("Good"))
+def test_a_broken_submission_is_listed_and_never_stops_the_others(write, measured, tmp_path, capsys):
+    measured("good.json", submission("Good"))
     write("broken.json", "{not json")
     write("invalid.json", submission("Invalid", {"walker-joints-v0": [1.0, 2.0]}))
     assert main(["score", "--reps", "200", "--submissions", str(tmp_path / "submissions"), "--out", str(tmp_path)]) == 2
@@ -56,9 +58,9 @@ def test_a_broken_submission_is_listed_and_never_stops_the_others(write, tmp_pat
     assert "| 1 | Good |" in readme and "`broken.json`" in readme and "`invalid.json`" in readme
 
 
-def test_the_same_submissions_give_byte_identical_outputs(write, reference, tmp_path):
-    reference("a.json", submission("A"))
-    write("b.json", submission("B", {"cheetah-true-kp-v0": [100.0, 200, 300, 400, 500]}))
+def test_the_same_submissions_give_byte_identical_outputs(measured, tmp_path):
+    measured("a.json", submission("A"), is_reference=True)
+    measured("b.json", submission("B", {"cheetah-true-kp-v0": [100.0, 200, 300, 400, 500]}))
     assert main(["score", "--reps", "200", "--submissions", str(tmp_path / "submissions"), "--out", str(tmp_path)]) == 0
     first = _digests(tmp_path)
     assert main(["score", "--reps", "200", "--submissions", str(tmp_path / "submissions"), "--out", str(tmp_path)]) == 0
@@ -73,23 +75,24 @@ def test_the_same_submissions_give_byte_identical_outputs(write, reference, tmp_
     assert "plots/true-kp-black-1M-tasks.svg" in names
 
 
-def test_the_joints_twin_is_the_current_joints_task_whatever_the_version(write, reference):
+def test_the_joints_twin_is_the_current_joints_task_whatever_the_version(measured, tmp_path):
     assert board._joints_twin("walker-learned-kp-v2") == "walker-joints-v0"
     assert board._joints_twin("cheetah-true-kp-textured-v0") == "cheetah-joints-textured-v0"
-    ppo = reference("ppo.json", submission("PPO"))
-    walker = write("kpw.json", submission("KPW", {"walker-learned-kp-v2": [700.0, 800, 900]}))
+    ppo = measured("ppo.json", submission("PPO"), is_reference=True)
+    walker = measured("kpw.json", submission("KPW", {"walker-learned-kp-v2": [700.0, 800, 900]}))
     accepted, _ = load(ppo, walker)
-    (kp,) = {t.name: e for t, e in board.score(accepted, {}, reps=50).items()}["learned-kp · black · 1M"]
+    scored = board.score(accepted, measurement.load(tmp_path), reps=50)
+    (kp,) = {t.name: e for t, e in scored.tracks.items()}["learned-kp · black · 1M"]
     # against the reference's walker-joints runs (70, 65, 80): 70 ties 70, beats 65; 80 ties 80, ...
     assert kp.improvement[0] == pytest.approx(7 / 9)
 
 
-def test_each_entry_shows_its_simulator_and_a_different_one_is_warned_about(write, reference, tmp_path, capsys):
+def test_each_entry_shows_its_simulator_and_a_different_one_is_warned_about(measured, tmp_path, capsys):
     versions = {"mujoco": "4.0.1", "dm_control": "1.0.52", "torch": "2.13.0"}
-    reference("ppo.json", submission("PPO", software=versions))
-    write("same.json", submission("Same", software={**versions, "torch": "2.14.0"}))
-    write("older.json", submission("Older", software={**versions, "mujoco": "3.3.0"}))
-    write("silent.json", submission("Silent"))
+    measured("ppo.json", submission("PPO", software=versions), is_reference=True)
+    measured("same.json", submission("Same", software={**versions, "torch": "2.14.0"}))
+    measured("older.json", submission("Older", software={**versions, "mujoco": "3.3.0"}))
+    measured("silent.json", submission("Silent"))
     assert (
         main(
             ["score", "--reps", "200", "--submissions", str(tmp_path / "submissions"), "--out", str(tmp_path / "board")]
@@ -101,30 +104,21 @@ def test_each_entry_shows_its_simulator_and_a_different_one_is_warned_about(writ
     assert "warning: silent.json (Silent): mujoco not stated (reference 4.0.1), dm_control not stated" in err
     assert "same.json" not in err and "ppo.json" not in err
     readme = (tmp_path / "board" / "README.md").read_text()
-    assert "| mujoco 3.3.0, dm_control 1.0.52 | - |" in readme and "| not stated | - |" in readme
+    assert "| mujoco 3.3.0, dm_control 1.0.52 |" in readme and "| not stated |" in readme
     assert "- ⚠ older.json (Older): mujoco 3.3.0" in readme
     assert "mujoco 3.3.0 (reference 4.0.1)" in (tmp_path / "board" / "index.html").read_text()
 
 
-def test_a_board_written_elsewhere_reads_the_leaderboard_s_submissions_and_keeps_their_marks(
-    reference, write, tmp_path, monkeypatch
+def test_a_board_written_elsewhere_reads_the_leaderboard_s_submissions_and_measurements(
+    measured, tmp_path, monkeypatch
 ):
-    data = submission("PPO")
-    for result in data["results"].values():
-        for entry in result["seeds"]:
-            entry["policy"] = "policy.onnx"
-    policy = write("policy.onnx", "a policy")  # marks hold while the policies re-run are unchanged
-    (accepted,), _ = load(reference("ppo.json", data))
-    details = [{"seed": i, "policy_sha256": hashlib.sha256(policy.read_bytes()).hexdigest()} for i in range(3)]
-    record = {"status": "verified", "details": details}
-    marks = {accepted.sha256: {"file": "ppo.json", "results": dict.fromkeys(data["results"], record)}}
-    (tmp_path / "verification.json").write_text(json.dumps(marks))
+    measured("ppo.json", submission("PPO"), is_reference=True)
     monkeypatch.chdir(tmp_path.parent)
     monkeypatch.setattr(scoring_cli, "SUBMISSIONS", Path(tmp_path.name, "submissions"))
     elsewhere = tmp_path.parent / "preview"
     assert main(["score", "--reps", "200", "--out", str(elsewhere)]) == 0  # a new folder, no submissions of its own
-    assert "| 1 | PPO |" in (elsewhere / "README.md").read_text()
-    assert "| ✓ |" in (elsewhere / "README.md").read_text()
+    readme = (elsewhere / "README.md").read_text()
+    assert "| 1 | PPO |" in readme and "| 59.2 [" in readme  # the IQM of the measured 50, 52, 65, 70
 
 
 def test_score_uses_rliable_s_replicates_unless_told_and_refuses_a_non_positive_count(
@@ -145,11 +139,11 @@ def test_score_uses_rliable_s_replicates_unless_told_and_refuses_a_non_positive_
     assert asked == [metrics.BOOTSTRAP_REPS, 30]
 
 
-def test_a_file_claiming_to_be_a_reference_is_rejected_and_changes_no_one_s_comparison(write, reference, tmp_path):
-    ppo = reference("ppo.json", submission("PPO"))
-    kp = write("kp.json", submission("KP", {"cheetah-learned-kp-v2": [300.0, 500, 510]}))
+def test_a_file_claiming_to_be_a_reference_is_rejected_and_changes_no_one_s_comparison(measured, tmp_path):
+    ppo = measured("ppo.json", submission("PPO"), is_reference=True)
+    kp = measured("kp.json", submission("KP", {"cheetah-learned-kp-v2": [300.0, 500, 510]}))
     weak = {"cheetah-joints-v0": [1.0, 2, 3], "walker-joints-v0": [1.0, 2, 3]}
-    claim = write("claim.json", submission("Weak PPO", weak, reference=True))
+    claim = measured("claim.json", submission("Weak PPO", weak, reference=True))
     accepted, rejected = load(ppo, kp, claim)
     assert [r.path for r in rejected] == [claim]
     assert rejected[0].problems == [
@@ -157,7 +151,8 @@ def test_a_file_claiming_to_be_a_reference_is_rejected_and_changes_no_one_s_comp
         "(listed in references.json); remove the field"
     ]
     assert {s.path.name: s.is_reference for s in accepted} == {"kp.json": False, "ppo.json": True}
-    (entry,) = {t.name: e for t, e in board.score(accepted, {}, reps=50).items()}["learned-kp · black · 1M"]
+    scored = board.score(accepted, measurement.load(tmp_path), reps=50)
+    (entry,) = {t.name: e for t, e in scored.tracks.items()}["learned-kp · black · 1M"]
     # (30, 50, 51) against the real reference's cheetah-joints runs (50, 52, 48): 0 + 1.5 + 2 of 9
     # pairs; against the claimed (0.1, 0.2, 0.3) it would be 1
     assert entry.improvement[0] == pytest.approx(3.5 / 9)
@@ -189,3 +184,110 @@ def test_a_malformed_reference_listing_stops_with_what_to_do(tmp_path):
     listing.write_text('["ppo.json"]')
     with pytest.raises(KpbenchError, match=r"references\.json: must map file names to sha256s; regenerate it"):
         board.read_references(listing)
+
+
+def test_an_inflated_claim_is_shown_beside_the_measurement_and_ranks_by_the_measurement(measured, tmp_path):
+    # the walker-joints policy: claims 640, re-runs at 445.6; the board ranked the claim
+    ppo = measured("ppo.json", submission("PPO"), is_reference=True)
+    inflated = submission("Inflated", {"walker-joints-v0": [640.0] * 3})
+    path = measured("inflated.json", inflated, means={"walker-joints-v0": [445.6, 450.0, 440.0]})
+    honest = measured("honest.json", submission("Honest", {"walker-joints-v0": [500.0] * 3}))
+    accepted, _ = load(ppo, path, honest)
+    scored = board.score(accepted, measurement.load(tmp_path), reps=50)
+    entries = {e.submission.method: e for e in scored.tracks[next(iter(scored.tracks))]}
+    assert [e.submission.method for e in scored.tracks[next(iter(scored.tracks))]] == ["PPO", "Honest", "Inflated"]
+    assert entries["Inflated"].metrics["IQM"][0] == pytest.approx(44.52)  # the mean of 44.56, 45.0, 44.0
+    assert entries["Inflated"].claimed_mean == pytest.approx(64.0)
+    # P(> PPO joints) compares measurements: 44.5 against the reference's measured 65, 70, 80
+    assert entries["Inflated"].improvement[0] == 0.0
+
+
+def test_a_result_without_policies_is_listed_as_claimed_and_compared_with_nothing(measured, write, tmp_path):
+    ppo = measured("ppo.json", submission("PPO"), is_reference=True)
+    claims = write("claims.json", submission("Claims", {"walker-joints-v0": [1000.0] * 3}))
+    accepted, _ = load(ppo, claims)
+    scored = board.score(accepted, measurement.load(tmp_path), reps=50)
+    assert [e.submission.method for entries in scored.tracks.values() for e in entries] == ["PPO"]
+    (unmeasured,) = scored.unmeasured
+    assert (unmeasured.submission.method, unmeasured.task, unmeasured.reason) == (
+        "Claims",
+        "walker-joints-v0",
+        "no policies: claims only",
+    )
+    assert unmeasured.claimed_mean == 100.0
+
+
+def test_a_reference_without_measurements_gives_no_one_a_probability_of_improvement(measured, reference, tmp_path):
+    ppo = reference("ppo.json", submission("PPO"))  # claims only: its claims never stand in for a measurement
+    kp = measured("kp.json", submission("KP", {"walker-learned-kp-v2": [700.0, 800, 900]}))
+    accepted, _ = load(ppo, kp)
+    scored = board.score(accepted, measurement.load(tmp_path), reps=50)
+    ((entry,),) = scored.tracks.values()
+    assert entry.improvement is None and len(scored.unmeasured) == 2
+
+
+def test_a_record_that_fails_its_checks_measures_nothing(measured, tmp_path):
+    path = measured("x.json", submission("X", {"walker-joints-v0": [500.0] * 3}))
+    records = measurement.load(tmp_path)
+    name = sorted(records.measurements)[0]
+    records.measurements[name]["mean"] = 999.0  # edited by hand, without its returns
+    records.save(tmp_path)
+    accepted, _ = load(path)
+    scored = board.score(accepted, measurement.load(tmp_path), reps=50)
+    assert not scored.tracks and "its measurement record fails a check (mean 999.0" in scored.unmeasured[0].reason
+
+
+def test_one_task_under_two_spellings_is_rejected_naming_both(write):
+    data = submission("Two", {"walker-joints-v0": [500.0] * 3})
+    data["results"]["walker-joints-black-v0"] = {"env_steps": 1_000_000, "seeds": [{"seed": i} for i in range(3)]}
+    accepted, rejected = load(write("two.json", data))
+    assert not accepted
+    assert rejected[0].problems == [
+        "two.json: results.walker-joints-black-v0: walker-joints-black-v0 and walker-joints-v0 are one task, "
+        "walker-joints-v0; give each task once, under its id"
+    ]
+
+
+def test_one_policy_file_for_several_seeds_is_refused(write):
+    data = submission("One", {"walker-joints-v0": [500.0] * 3})
+    for i, entry in enumerate(data["results"]["walker-joints-v0"]["seeds"]):
+        entry["policy"] = f"copy-{i}.onnx"
+        write(entry["policy"], b"the same bytes")  # three names, one file
+    accepted, rejected = load(write("one.json", data))
+    assert not accepted and rejected[0].problems[0] == (
+        "one.json: results.walker-joints-v0: seeds 0 and 1 ship the same policy file (one sha256); "
+        "a seed is an independent training run: ship each seed's own"
+    )
+    for entry in data["results"]["walker-joints-v0"]["seeds"]:
+        entry["policy"] = "copy-0.onnx"  # one name for all
+    _, rejected = load(write("one.json", data))
+    assert "seeds[1].policy: the file seeds[0] names; a seed is an independent training run" in rejected[0].problems[0]
+
+
+def test_the_work_a_submission_asks_for_is_bounded_before_any_run(write, reference):
+    # the format allows 100 tasks x 100 seeds; the budget bounds what a file may ask of the measurer
+    tasks = [t for t in registry.list_tasks() if "learned-kp" not in t and "heldout" not in t][:11]
+    data = submission("Big", {t: [1.0] * 3 for t in tasks})
+    for task_id, result in data["results"].items():
+        for entry in result["seeds"]:
+            entry["policy"] = f"{task_id}-{entry['seed']}.onnx"
+            write(entry["policy"], entry["policy"].encode())
+    policies = len(tasks) * 3
+    assert policies * measurement.DEFAULT_PLAN.most > board.BUDGET_EPISODES
+    accepted, rejected = load(write("big.json", data))
+    assert not accepted and rejected[0].problems == [
+        f"big.json: asks for up to {policies * 100:,} measured episodes ({policies} policies x 100); a submission "
+        f"gets at most {board.BUDGET_EPISODES:,}: split it into several files"
+    ]
+    (ppo,), rejected = load(reference("ppo.json", data))  # kpbench's references are exempt
+    assert not rejected and len(ppo.measurements_needed()) == policies
+
+
+def test_a_plug_in_s_task_is_no_track(write, monkeypatch):
+    heights = dataclasses.replace(registry.spec("walker-joints-v0"), observation="heights")
+    monkeypatch.setattr(registry, "REGISTRY", registry.Registry([*registry.REGISTRY.specs.values(), heights]))
+    _, rejected = load(write("plugin.json", submission("P", {"walker-heights-v0": [900.0] * 3})))
+    assert rejected[0].problems == [
+        "plugin.json: results.walker-heights-v0.task: walker-heights-v0 is a plug-in's task (observation 'heights'); "
+        "the board ranks kpbench's built-in tasks only (`kpbench list`)"
+    ]

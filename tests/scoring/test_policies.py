@@ -6,10 +6,10 @@ from pathlib import Path
 import pytest
 
 from kpbench.cli import main
-from kpbench.scoring import board, policies, verify
+from kpbench.scoring import board, measurement, policies
 
 from . import onnx_models
-from .conftest import submission
+from .conftest import constant_record, submission
 from .onnx_models import ship
 
 TASK = "cheetah-joints-v0"
@@ -17,9 +17,10 @@ REPOSITORY = Path(__file__).resolve().parents[2]
 
 
 def _naming(policy: str, method="M", returns=(1.0, 2.0, 3.0)) -> dict:
+    """Seed 0 names ``policy``; the others files of their own (each seed ships its own)."""
     data = submission(method, {TASK: list(returns)})
     for entry in data["results"][TASK]["seeds"]:
-        entry["policy"] = policy
+        entry["policy"] = policy if entry["seed"] == 0 else f"seed-{entry['seed']}.onnx"
     return data
 
 
@@ -48,10 +49,10 @@ def test_a_policy_outside_the_submission_s_folder_is_refused_before_it_runs(writ
     }[how]
     # the claims are what the policy reaches (it stands still): only the path is wrong
     (loaded,), _ = board.load([write("m.json", _naming(policy, returns=[0.0] * 3))])
-    status, details = verify.verify_result(loaded, TASK, 2)
+    reason = board.measured(loaded, TASK, measurement.Records({}, {}))
     expected = "absolute policy path" if how == "absolute" else "symlink" if "symlinked" in how else "outside"
-    assert status.startswith("failed: seed 0: ") and expected in status, status
-    assert "reevaluated" not in details[0]
+    assert reason.startswith("seed 0: ") and expected in reason, reason
+    assert not loaded.measurements_needed()  # nothing of it is ever run
 
 
 def test_a_policy_must_be_a_regular_file_of_at_most_the_size_limit(write, tmp_path, monkeypatch):
@@ -87,44 +88,29 @@ def test_the_committed_reference_submission_s_policies_resolve_inside_baselines_
             assert resolved.is_relative_to(policies.REFERENCE_POLICIES) and resolved.is_file()
 
 
-def _marks(readme: str) -> dict[str, str]:
-    """method -> the verified column of its row in a board's README."""
-    rows = [line.split("|") for line in readme.splitlines() if line.startswith("| 1 |") or line.startswith("| 2 |")]
-    return {cells[2].strip(): cells[-2].strip() for cells in rows}
-
-
-def _score(tmp_path) -> dict[str, str]:
-    """Scores ``tmp_path``/submissions with the marks in ``tmp_path``; method -> its mark."""
+def _ranked(tmp_path) -> list[str]:
+    """Scores ``tmp_path``/submissions with the measurements in ``tmp_path``; the ranked methods."""
     arguments = ["score", "--reps", "20", "--submissions", str(tmp_path / "submissions"), "--out", str(tmp_path)]
     assert main(arguments) == 0
-    return _marks((tmp_path / "README.md").read_text())
+    readme = (tmp_path / "README.md").read_text()
+    return [line.split("|")[2].strip() for line in readme.splitlines() if line.startswith(("| 1 |", "| 2 |"))]
 
 
-def _mark(path, details=None) -> dict:
-    """A "verified" entry of verification.json for the submission at ``path``, as if written by hand."""
-    (loaded,), _ = board.load([path])
-    record = {"status": "verified"} | ({"details": details} if details is not None else {})
-    return {loaded.sha256: {"file": path.name, "results": {TASK: record}}}
+def test_a_hand_written_record_ranks_no_result_without_policies(write, tmp_path):
+    write("bare.json", submission("Bare", {TASK: [1.0, 2.0, 3.0]}))
+    digest = hashlib.sha256(b"anything").hexdigest()
+    records = measurement.Records({measurement.key(TASK, digest): constant_record(TASK, digest, 900.0)}, {})
+    records.save(tmp_path)
+    assert _ranked(tmp_path) == []
 
 
-def test_a_hand_written_mark_gives_no_check_to_a_result_without_policies(write, tmp_path):
-    bare = write("bare.json", submission("Bare", {TASK: [1.0, 2.0, 3.0]}))
-    (tmp_path / verify.VERIFICATION_FILE).write_text(json.dumps(_mark(bare)))
-    assert _score(tmp_path) == {"Bare": "-"}
-
-
-def test_a_mark_holds_only_while_every_policy_is_the_one_re_run(write, tmp_path):
-    policy = ship(tmp_path, "policy.onnx", onnx_models.linear())
-    shipped = write("shipped.json", _naming("policy.onnx", "Shipped"))
-    digest = hashlib.sha256(policy.read_bytes()).hexdigest()
-    details = [{"seed": seed, "policy_sha256": digest} for seed in range(3)]
-    (tmp_path / verify.VERIFICATION_FILE).write_text(json.dumps(_mark(shipped, details)))
-    assert _score(tmp_path) == {"Shipped": "✓"}
-    policy.write_bytes(onnx_models.linear(0.5))  # swapped after verification
-    assert _score(tmp_path) == {"Shipped": "-"}
+def test_a_measurement_holds_only_while_the_policy_is_the_one_measured(measured, tmp_path):
+    measured("shipped.json", submission("Shipped", {TASK: [1.0, 2.0, 3.0]}))
+    assert _ranked(tmp_path) == ["Shipped"]
+    policy = tmp_path / "submissions" / f"shipped-{TASK}-1.onnx"
+    policy.write_bytes(onnx_models.linear(0.5))  # swapped after it was measured
+    assert _ranked(tmp_path) == []
+    assert "seed 1: not measured yet" in (tmp_path / "README.md").read_text()
     policy.unlink()
-    assert _score(tmp_path) == {"Shipped": "-"}
-    # a mark recorded without the policies' digests (before they were bound) is not shown either
-    (tmp_path / verify.VERIFICATION_FILE).write_text(json.dumps(_mark(shipped)))
-    ship(tmp_path, "policy.onnx", onnx_models.linear())
-    assert _score(tmp_path) == {"Shipped": "-"}
+    assert _ranked(tmp_path) == []
+    assert "seed 1: shipped-cheetah-joints-v0-1.onnx: no such policy file" in (tmp_path / "README.md").read_text()

@@ -94,8 +94,8 @@ def test_problems_quote_little_of_the_file_and_stop_at_fifty(write):
     assert max(map(len, rejection.problems)) < 200
 
 
-def test_the_board_is_written_whatever_the_hostile_files(write, tmp_path, capsys):
-    write("good.json", submission("Good"))
+def test_the_board_is_written_whatever_the_hostile_files(write, measured, tmp_path, capsys):
+    measured("good.json", submission("Good"))
     for case in ("nested 100,000 deep", "a 5,000-digit integer", "10**400", "a duplicate key"):
         write(f"{case}.json", HOSTILE[case][0])
     assert main(["score", "--reps", "20", "--submissions", str(tmp_path / "submissions"), "--out", str(tmp_path)]) == 2

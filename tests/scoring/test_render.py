@@ -9,7 +9,7 @@ import pytest
 from matplotlib.font_manager import findfont, get_font
 
 from kpbench.cli import main
-from kpbench.scoring import board, render
+from kpbench.scoring import board, measurement, render
 from kpbench.scoring.render import COLUMNS
 
 from .conftest import submission
@@ -23,9 +23,9 @@ def _chromium(*args, timeout=120):
 
 
 @pytest.mark.skipif(CHROMIUM is None, reason="needs Debian's chromium (scripts/setup.sh installs it as root)")
-def test_the_page_opens_in_headless_chromium_and_its_screenshot_shows_the_table(write, reference, tmp_path):
-    reference("a.json", submission("Alpha"))
-    write("b.json", submission("Beta", {"cheetah-joints-v0": [900.0, 910, 920], "walker-joints-v0": [1.0, 2, 3]}))
+def test_the_page_opens_in_headless_chromium_and_its_screenshot_shows_the_table(measured, tmp_path):
+    measured("a.json", submission("Alpha"), is_reference=True)
+    measured("b.json", submission("Beta", {"cheetah-joints-v0": [900.0, 910, 920], "walker-joints-v0": [1.0, 2, 3]}))
     assert main(["score", "--reps", "200", "--submissions", str(tmp_path / "submissions"), "--out", str(tmp_path)]) == 0
     page = (tmp_path / "index.html").resolve().as_uri()
     html = (tmp_path / "index.html").read_text()
@@ -47,8 +47,8 @@ def test_the_page_opens_in_headless_chromium_and_its_screenshot_shows_the_table(
 INJECTION = "<script>alert(1)</script> | *b* [l](https://e.org) `c` $y$"
 
 
-def test_submission_text_is_plain_text_in_the_readme_and_the_page(write, tmp_path):
-    write("a.json", submission(INJECTION))
+def test_submission_text_is_plain_text_in_the_readme_and_the_page(measured, write, tmp_path):
+    measured("a.json", submission(INJECTION))
     write("b<img src=x onerror=alert(1)>.json", submission("B", {"<b>x</b>": [1.0, 2, 3]}))
     assert main(["score", "--reps", "20", "--submissions", str(tmp_path / "submissions"), "--out", str(tmp_path)]) == 2
     readme = (tmp_path / "README.md").read_text()
@@ -65,17 +65,19 @@ def test_submission_text_is_plain_text_in_the_readme_and_the_page(write, tmp_pat
 
 def test_a_line_break_in_submission_text_never_starts_a_markdown_block(tmp_path):
     sneaky = "M\n## owned\r\n- item\u2028# more"
-    scored = board.score([board.Submission(tmp_path / "m.json", submission(sneaky), "0" * 64)], {}, reps=20)
+    records = measurement.Records({}, {})
+    scored = board.score([board.Submission(tmp_path / "m.json", submission(sneaky), "0" * 64)], records, reps=20)
     rejected = [board.Rejected(tmp_path / f"{sneaky}.json", [f"{sneaky}: problem"])]
     text = render.markdown(scored, rejected, [f"{sneaky}: warning"])
     assert not [line for line in text.splitlines() if "owned" in line and not line.startswith(("|", "- ", "  - "))]
-    assert text.count("owned") == 4 and "`M ## owned  - item # more.json`" in text
+    # the method in the unmeasured table's two rows, the file's name, its problem, the warning
+    assert text.count("owned") == 5 and "`M ## owned  - item # more.json`" in text
 
 
-def test_method_names_are_drawn_as_plain_text_in_the_plots(write, tmp_path):
-    write("a.json", submission(r"$\alert{x}$"))  # not mathtext: it would stop the board
-    write("b.json", submission("$x^2$"))
-    write("c.json", submission("_hidden"))  # matplotlib's legend leaves out labels starting with "_"
+def test_method_names_are_drawn_as_plain_text_in_the_plots(measured, tmp_path):
+    measured("a.json", submission(r"$\alert{x}$"))  # not mathtext: it would stop the board
+    measured("b.json", submission("$x^2$"))
+    measured("c.json", submission("_hidden"))  # matplotlib's legend leaves out labels starting with "_"
     assert main(["score", "--reps", "20", "--submissions", str(tmp_path / "submissions"), "--out", str(tmp_path)]) == 0
     intervals = (tmp_path / "plots" / "joints-black-1M-intervals.svg").read_text()
     tasks = (tmp_path / "plots" / "joints-black-1M-tasks.svg").read_text()

@@ -13,6 +13,14 @@ def test_a_valid_submission_has_no_problems():
     assert validate(submission(), "ok.json") == []
 
 
+def test_a_claim_is_optional():
+    data = submission()
+    for result in data["results"].values():
+        for entry in result["seeds"]:
+            del entry["return"]
+    assert validate(data, "ok.json") == []
+
+
 def _with(change) -> dict:
     data = copy.deepcopy(submission())
     change(data)
@@ -53,16 +61,27 @@ CASES = {
         "results.cheetah-joints-v0.env_steps: 5,000,000 is above the largest track's limit (1,000,000)",
     ),
     "missing field": (lambda d: d.pop("authors"), "bad.json: authors: missing field"),
-    "missing return": (
-        lambda d: d["results"]["cheetah-joints-v0"]["seeds"][0].pop("return"),
-        "seeds[0].return: missing",
-    ),
     "wrong type": (lambda d: d.update({"method": 7}), "bad.json: method: must be a string, got int"),
     "wrong type of return": (
         lambda d: d["results"]["cheetah-joints-v0"]["seeds"][0].update({"return": "high"}),
         "seeds[0].return: must be a number, got 'high'",
     ),
-    "schema version": (lambda d: d.update({"schema_version": 2}), "schema_version: is 2; this scorer reads version 1"),
+    "schema version": (lambda d: d.update({"schema_version": 3}), "schema_version: is 3; this scorer reads version 2"),
+    "schema version 1": (
+        lambda d: d.update({"schema_version": 1}),
+        "schema_version: is 1; this scorer reads version 2; set it to 2: claims are optional now",
+    ),
+    "two spellings of one task": (
+        lambda d: d["results"].update({"kpbench/cheetah-joints-black-v0": d["results"]["cheetah-joints-v0"]}),
+        "results.kpbench/cheetah-joints-black-v0: kpbench/cheetah-joints-black-v0 and cheetah-joints-v0 are one task",
+    ),
+    "one policy path for two seeds": (
+        lambda d: [
+            s.update({"policy": "./p.onnx" if s["seed"] else "p.onnx"})
+            for s in d["results"]["walker-joints-v0"]["seeds"]
+        ],
+        "results.walker-joints-v0.seeds[1].policy: the file seeds[0] names; a seed is an independent training run",
+    ),
     "software not an object": (
         lambda d: d.update({"software": "mujoco 4"}),
         "bad.json: software: must be an object; give package names and version strings",

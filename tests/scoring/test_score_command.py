@@ -28,10 +28,11 @@ def test_checking_a_file_prints_its_tables_and_leaves_the_published_board_alone(
     mine.write_text(json.dumps(submission("Mine", {"cheetah-joints-v0": [900.0, 910, 920]})))
     capsys.readouterr()
     assert main(["score", "--reps", "20", str(mine)]) == 0
-    assert main(["score", "--reps", "20", "--verify", str(mine)]) == 0  # its marks go to a temporary folder
+    assert main(["score", "--reps", "20", "--measure", str(mine)]) == 0  # measurements go to a temporary folder
     assert _files(tmp_path / "leaderboard") == published
     out = capsys.readouterr().out
-    assert "## joints · black · 1M" in out and "| 1 | Mine |" in out and "wrote nothing" in out
+    assert "## Claimed, not measured" in out and "wrote nothing" in out
+    assert "| Mine | cheetah-joints-v0 | 1M | 3 | 91.0 | no policies: claims only |" in out
     assert sorted(p.name for p in tmp_path.iterdir()) == ["leaderboard", "mine.json"]
 
 
