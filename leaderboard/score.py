@@ -1,4 +1,4 @@
-"""The scoring script: ``python leaderboard/score.py [FILES...] [--verify]`` = ``kpbench score``
+"""The scoring script: ``python leaderboard/score.py [FILES...] [--measure | --audit]`` = ``kpbench score``
 with this folder's submissions, from any working directory."""
 
 import sys

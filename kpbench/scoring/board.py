@@ -1,5 +1,10 @@
 """From submission files to scored tracks: load and validate every file (a broken one is listed
-as rejected and never stops the others), group results by track, score each method in each track.
+as rejected and never stops the others), group results by track, score each method in each track
+by kpbench's own measurements (``measurement``) of its seeds' policies. A claim (a seed's
+``return``) is shown beside them and used for nothing else; a result lacking measurements goes
+to ``Board.unmeasured`` and is compared with nothing. ``load`` also refuses, before any run, the
+work no measurer should take on: one policy file (one sha256) for several seeds of a result, and
+more than ``BUDGET_EPISODES`` measured episodes per submission (references exempt).
 
 Which submissions are references (the PPO that P(> PPO joints) compares with, and whose simulator
 versions the others are checked against) is kpbench's decision, not a submission's: the listing
