@@ -123,7 +123,7 @@ class Board:
 
 def references_path(submissions: str | os.PathLike) -> Path:
     """The reference listing of the submissions folder ``submissions``: ``references.json`` in
-    the folder above it, beside ``verification.json``."""
+    the folder above it, beside ``measurements.json``."""
     return Path(submissions).parent / REFERENCES_FILE
 
 

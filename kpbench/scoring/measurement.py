@@ -200,8 +200,8 @@ def problems(name: str, record: Any) -> list[str]:
         found.append(f"seeds: not all integers in [{SEED_LOW}, {SEED_HIGH})")
     elif len(set(seeds)) != len(seeds):
         found.append("seeds: drawn twice")
-    if not all(isinstance(r, float) and 0.0 <= r <= MAX_RETURN for r in returns):
-        return [*found, f"returns: not all numbers in [0, {MAX_RETURN:.0f}]"]
+    if not returns or not all(isinstance(r, float) and 0.0 <= r <= MAX_RETURN for r in returns):
+        return [*found, f"returns: none, or not all numbers in [0, {MAX_RETURN:.0f}]"]
     if not len(seeds) == len(returns) == record["episodes"]:
         found.append(f"{len(seeds)} seeds, {len(returns)} returns, episodes {record['episodes']}")
     try:
@@ -210,11 +210,11 @@ def problems(name: str, record: Any) -> list[str]:
             raise ValueError
     except (TypeError, ValueError):
         return [*found, f"plan: {record['plan']!r} is no plan; re-measure with {MEASURE}"]
-    if returns and plan.episodes(returns) != len(returns):
+    if plan.episodes(returns) != len(returns):
         found.append(f"{len(returns)} episodes, where its plan runs {plan.episodes(returns)} for these returns")
-    if returns and record["mean"] != float(np.mean(returns)):
+    if record["mean"] != float(np.mean(returns)):
         found.append(f"mean {record['mean']!r} is not its returns' mean {float(np.mean(returns))!r}")
-    if returns and record["standard_error"] != standard_error(returns):
+    if record["standard_error"] != standard_error(returns):
         found.append(f"standard_error {record['standard_error']!r} is not its returns' {standard_error(returns)!r}")
     try:
         datetime.datetime.fromisoformat(record["measured_at"])

@@ -1,8 +1,8 @@
 """Which policy files a submission may name, and reading them. A seed's ``policy`` is a path
 relative to the submission that must lead, without passing through a symlink, to a regular file
 of at most ``MAX_POLICY_BYTES`` inside one of ``allowed_policy_roots``: a submission cannot make
-the verifier open (and mark ✓ with) a file it does not ship, such as another entry's or kpbench's
-reference policies, or anything else on the verifier's machine."""
+the measurer open (and rank) a file it does not ship, such as another entry's or kpbench's
+reference policies, or anything else on the measuring machine."""
 
 from __future__ import annotations
 

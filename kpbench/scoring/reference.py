@@ -1,6 +1,7 @@
 """The reference baselines as leaderboard submissions, made from ``baselines/results/*.json``.
 
-By default each task at its final budget, with the ONNX policies (so it can be verified). With
+By default each task at its final budget, with the ONNX policies (so that it can be measured:
+the board ranks kpbench's measurements of them; the returns are the runs' own, shown beside). With
 ``budget``, the tasks whose runs went further, taken at their evaluation at ``budget`` env steps:
 with a fixed learning rate and nothing else tied to the run length, a 1M-step run's policy at 300k
 is what a 300k-step run with the same seed would have produced. They carry the policy the run

@@ -1,5 +1,5 @@
 """Small ONNX policies for cheetah-joints (17 observation dims, 6 actions), built with
-onnx.helper: a harmless one, and hostile ones that each once took ``kpbench score --verify`` down."""
+onnx.helper: a harmless one, and hostile ones that each once took the verifier (now the measurer) down."""
 
 from __future__ import annotations
 

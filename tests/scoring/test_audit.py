@@ -64,8 +64,9 @@ def test_static_checks_catch_an_inconsistent_or_impossible_record():
         "mean": ({"mean": 5.0}, "mean 5.0 is not its returns' mean"),
         "seeds": ({"seeds": [1, 2]}, "seeds: not all integers in [2147483648, 4294967296)"),
         "twice": ({"seeds": [record["seeds"][0]] * 2}, "seeds: drawn twice"),
-        "cut": ({"returns": [0.0]}, "1 seeds"),
-        "type": ({"returns": [0, 1]}, "returns: not all numbers"),
+        "cut": ({"returns": [0.0]}, "2 seeds, 1 returns, episodes 2"),
+        "type": ({"returns": [0, 1]}, "returns: none, or not all numbers"),
+        "empty": ({"returns": [], "seeds": [], "episodes": 0}, "returns: none"),
         "key": ({"task": "walker-joints-v0"}, "stored under"),
         "spelling": ({"task": "cheetah-joints-black-v0"}, "is not the canonical id"),
     }
@@ -84,9 +85,9 @@ def test_another_kind_of_machine_compares_the_sample_within_the_stated_tolerance
     record = {"returns": [400.0, 600.0] * 15, "seeds": list(range(30))}
     assert audit.compare(record, [0, 1], np.array([400.0, 600.0]), exact=True) is None
     assert "differ on the same kind of machine" in audit.compare(record, [0], np.array([400.0 + 1e-9]), exact=True)
-    # spread 102 over 2 episodes: 4 x 102 x 1 = 407 allowed
+    # spread 101.7 over 2 episodes: 4 x 101.7 x 1 = 406.8 allowed
     assert audit.compare(record, [0, 1], np.array([200.0, 400.0]), exact=False) is None
-    assert "allowed 407" in audit.compare(record, [0, 1], np.array([0.0, 0.0]), exact=False)
+    assert "allowed 406.8" in audit.compare(record, [0, 1], np.array([0.0, 0.0]), exact=False)
     here = timing.machine()
     ours = {"machine": here, "software": {"mujoco": "1", "dm_control": "2", "onnxruntime": "3"}}
     installed = {"mujoco": "1", "dm_control": "2", "onnxruntime": "3"}

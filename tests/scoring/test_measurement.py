@@ -88,10 +88,35 @@ def test_a_policy_that_cannot_run_is_recorded_with_its_reason_and_ranks_nowhere(
             onnx_models.raising() if entry["seed"] == 0 else onnx_models.linear(entry["seed"]),
         )
     accepted, _ = load(write("b.json", data))
-    limits = sandbox.Limits(startup_seconds=90, seconds_per_episode=10, memory_bytes=4 << 30)
-    subset = [s for s in accepted]
-    records = measurement.measure_submissions(subset, measurement.Records({}, {}), tmp_path, PLAN, limits, log=print)
+    lines = []
+    records = measurement.measure_submissions(
+        accepted, measurement.Records({}, {}), tmp_path, PLAN, QUICK, log=lines.append
+    )
     failure = records.failures[measurement.key(TASK, accepted[0].policies[TASK][0].sha256)]
     assert "Reshape" in failure["error"] and len(records.measurements) == 2
+    assert lines[0] == "measure: 0 of 3 policies measured already; 3 to measure now"
+    assert sum("failed: " in line for line in lines) == 1  # one line, and the others still measured
     scored = board.score(accepted, measurement.load(tmp_path), reps=20)
     assert not scored.tracks and scored.unmeasured[0].reason.startswith("seed 0: its policy could not be measured")
+
+
+@pytest.mark.parametrize(
+    ("model", "reason"),
+    [
+        ("list_metadata", "kpbench metadata is not a JSON object"),
+        ("scalar_output", "gave actions of shape ()"),
+        ("huge_allocation", "allocate"),
+    ],
+)
+def test_a_hostile_policy_fails_its_measurement_with_the_reason(model, reason):
+    run = measurement.sandboxed(TASK, onnx_models.HOSTILE[model](), QUICK)
+    with pytest.raises(sandbox.SandboxError, match=reason) as error:
+        measurement.measure(TASK, "0" * 64, run, PLAN)
+    assert "\n" not in str(error.value)
+
+
+def test_a_policy_that_never_finishes_is_stopped_at_the_time_limit():
+    limits = sandbox.Limits(startup_seconds=10, seconds_per_episode=1, memory_bytes=4 << 30)
+    run = measurement.sandboxed(TASK, onnx_models.endless_loop(), limits)
+    with pytest.raises(sandbox.SandboxError, match="the policy ran past the 12 s limit for 2 episodes"):
+        measurement.measure(TASK, "0" * 64, run, PLAN)

@@ -55,3 +55,26 @@ def test_the_scoring_script_checks_given_files_and_writes_the_board_beside_its_s
             assert exit.code == 0
     submissions = str(REPO / "leaderboard" / "submissions")
     assert calls == [["score", "--submissions", submissions], ["score", "mine.json", "--submissions", submissions]]
+
+
+def test_task_picks_what_measure_measures_and_needs_it(tmp_path, capsys):
+    mine = tmp_path / "mine.json"
+    mine.write_text(json.dumps(submission("Mine")))
+    assert main(["score", "--task", "walker-joints", str(mine)]) == 2
+    assert "--task picks what --measure measures; add --measure" in capsys.readouterr().err
+    assert main(["score", "--sample", "3", str(mine)]) == 2
+    assert "--sample needs --audit" in capsys.readouterr().err
+
+
+def test_the_committed_measurements_pass_the_static_checks_and_name_shipped_policies():
+    from kpbench.scoring import audit, board, measurement
+
+    folder = REPO / "leaderboard"
+    accepted, rejected = board.load(
+        sorted((folder / "submissions").glob("*.json")), board.read_references(folder / "references.json")
+    )
+    records = measurement.load(folder)
+    shipped = audit.shipped_policies(accepted)
+    assert not rejected and records.measurements
+    for name, record in records.measurements.items():
+        assert measurement.problems(name, record) == [] and name in shipped, name
