@@ -8,8 +8,9 @@ count on being skipped), is run again in the sandbox on the recorded seeds:
 
 - On the same kind of machine (``same_kind``: the record's CPU model and SIMD level, and its
   MuJoCo, dm_control and onnxruntime versions, are this machine's) every return must be equal to
-  the bit: an episode is a deterministic function of its seed and the policy, and a joints
-  episode's return does not depend on which other episodes share its vector env.
+  the bit: an episode is a deterministic function of its seed and the policy, and its return
+  does not depend on which other episodes share its vector env (checked on the reference
+  joints, pixels and learned-kp policies: one episode alone returns what it returned in a batch).
 - Elsewhere returns can drift (other float kernels; a walker that stood may fall), so the sample
   is compared as a whole: the mean of its re-run returns must lie within ``TOLERANCE_SE``
   standard errors of the difference (the record's episode spread x sqrt(2 / k) for k re-run
@@ -128,7 +129,7 @@ def audit(
     """Every record that fails the static checks, measures no shipped policy, or whose sampled
     episodes (``sample`` in all; every one if None) do not reproduce; empty if all pass."""
     if rerun is None:
-        rerun = lambda task, policy, seeds: sandbox.episode_returns(task, policy, seeds)  # noqa: E731
+        rerun = lambda task, policy, seeds: measurement.sandboxed(task, policy)(seeds)  # noqa: E731
     shipped = shipped_policies(submissions)
     findings, sound = [], {}
     for name, record in sorted(records.measurements.items()):

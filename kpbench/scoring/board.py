@@ -89,7 +89,6 @@ class Entry:
     scores: dict[str, np.ndarray]  # task id -> measured normalized score per seed
     env_steps: dict[str, int]
     claims: dict[str, list[float | None]] = field(default_factory=dict)  # normalized; shown only
-    errors: dict[str, np.ndarray] = field(default_factory=dict)  # standard error of each score
     metrics: dict[str, tuple[float, float, float]] = field(default_factory=dict)
     improvement: tuple[float, float, float] | None = None  # P(this > reference PPO on joints)
 
@@ -255,15 +254,15 @@ def _joints_twin(task_id: str) -> str:
     return registry.spec(f"{task.domain}-joints-{task.background}").id
 
 
-def measured(submission: Submission, task_id: str, records: measurement.Records) -> tuple[np.ndarray, np.ndarray] | str:
-    """The measured mean return of each seed of a result and its standard error, or why the
-    result is not measured (a seed without a policy, a policy that cannot be read or run, a
-    record that fails ``measurement.problems``, or no measurement yet)."""
+def measured(submission: Submission, task_id: str, records: measurement.Records) -> np.ndarray | str:
+    """The measured mean return of each seed of a result, or why the result is not measured (a
+    seed without a policy, a policy that cannot be read or run, a record that fails
+    ``measurement.problems``, or no measurement yet)."""
     seeds = [entry["seed"] for entry in submission.results[task_id]["seeds"]]
     files = submission.policies.get(task_id) or [None] * len(seeds)  # none known: as if none shipped
     if all(f is None for f in files):
         return "no policies: claims only"
-    means, errors = [], []
+    means = []
     for seed, policy in zip(seeds, files):
         if policy is None:
             return f"seed {seed} ships no policy"
@@ -279,8 +278,7 @@ def measured(submission: Submission, task_id: str, records: measurement.Records)
         if problems := measurement.problems(name, record):
             return f"seed {seed}: its measurement record fails a check ({problems[0]}); re-measure it"
         means.append(record["mean"])
-        errors.append(record["standard_error"])
-    return np.asarray(means, dtype=float), np.asarray(errors, dtype=float)
+    return np.asarray(means, dtype=float)
 
 
 def score(submissions: list[Submission], records: measurement.Records, reps: int = metrics.BOOTSTRAP_REPS) -> Board:
@@ -301,8 +299,7 @@ def score(submissions: list[Submission], records: measurement.Records, reps: int
                 unmeasured.append(Unmeasured(submission, task_id, track, len(result["seeds"]), claimed_mean, found))
                 continue
             entry = tracks.setdefault(track, {}).setdefault(submission.sha256, Entry(submission, {}, {}))
-            entry.scores[task_id] = metrics.normalize(found[0])
-            entry.errors[task_id] = metrics.normalize(found[1])
+            entry.scores[task_id] = metrics.normalize(found)
             entry.claims[task_id] = [
                 None if "return" not in s else float(metrics.normalize([s["return"]])[0]) for s in result["seeds"]
             ]
@@ -338,7 +335,7 @@ def _improvement(
                 continue
             found = measured(reference, twin_id, records)
             if not isinstance(found, str):
-                pairs.append((entry.scores[task_id], metrics.normalize(found[0])))
+                pairs.append((entry.scores[task_id], metrics.normalize(found)))
                 break
     if not pairs:
         return None

@@ -8,8 +8,8 @@ How many episodes (``Plan``): ``first`` (30) on fresh seeds; while the standard 
 is above ``target_se`` (10 return points, 1 normalized point), more fresh seeds, as many as the
 spread seen so far asks for, in whole ``batch``es (each a worker start), up to ``most`` (100). On
 the reference policies this gives 30 episodes to the steady ones (cheetah-joints seed 2: standard
-error 3.9 over 30) and 100 to those that fall now and then (walker-joints seed 4 at 100: 34;
-SUBMITTING.md lists what was measured).
+error 3.3 over 30) and 100 to those that fall now and then (walker-joints seed 4: 34.6 over 100;
+SUBMITTING.md lists what was measured, ``scripts/measurement_precision.py`` summarises it).
 
 Seeds lie in [``SEED_LOW``, ``SEED_HIGH``) = [2^31, 2^32): above the seeds kpbench trains on
 (< 10^9), evaluates on during training (10^9 + i) and once verified on in public (2 x 10^9 + i).
@@ -145,9 +145,21 @@ def measure(task_id: str, policy_sha256: str, run: Run, plan: Plan = DEFAULT_PLA
     }
 
 
+# Episodes one worker runs at most, all in one vector env: 50 learned-kp episodes with their
+# renderers take about 5 GB of the worker's 8 GiB. An episode's return does not depend on the
+# others in its vector env, so how a measurement is split into workers changes no return.
+EPISODES_PER_WORKER = 50
+
+
 def sandboxed(task_id: str, policy: bytes, limits: sandbox.Limits = sandbox.DEFAULT_LIMITS) -> Run:
-    """``run(seeds)`` for ``measure``: the episodes in a sandbox worker under ``limits``."""
-    return lambda seeds: sandbox.episode_returns(task_id, policy, list(seeds), limits)
+    """``run(seeds)`` for ``measure``: the episodes in sandbox workers under ``limits``, at most
+    ``EPISODES_PER_WORKER`` to a worker."""
+
+    def run(seeds: Sequence[int]) -> np.ndarray:
+        chunks = [list(seeds[i : i + EPISODES_PER_WORKER]) for i in range(0, len(seeds), EPISODES_PER_WORKER)]
+        return np.concatenate([sandbox.episode_returns(task_id, policy, chunk, limits) for chunk in chunks])
+
+    return run
 
 
 # What a record holds, and the JSON types of each field.

@@ -38,16 +38,19 @@ def test_seeds_are_drawn_fresh_distinct_and_above_every_seed_used_before():
     assert not set(measurement.draw_seeds(10, taken=first)) & set(first)
 
 
-def test_two_measurements_draw_their_own_seeds_and_each_repeats_exactly(tmp_path):
+def test_two_measurements_draw_their_own_seeds_and_each_repeats_exactly(monkeypatch):
     policy = onnx_models.linear(0.1)
     sha256 = hashlib.sha256(policy).hexdigest()
     run = measurement.sandboxed(TASK, policy, QUICK)
-    one, two = (measurement.measure(TASK, sha256, run, PLAN) for _ in range(2))
+    two = measurement.measure(TASK, sha256, run, PLAN)
+    monkeypatch.setattr(measurement, "EPISODES_PER_WORKER", 1)  # one episode to a worker
+    one = measurement.measure(TASK, sha256, run, PLAN)
     # a policy that memorised any published seeds meets seeds nobody knew when it was submitted
     assert not set(one["seeds"]) & set(two["seeds"]) and min(one["seeds"] + two["seeds"]) >= 2**31
     assert measurement.problems(measurement.key(TASK, sha256), one) == []
     assert one["software"]["mujoco"] and one["machine"]["cpu"] and one["measured_at"].endswith("+00:00")
-    # the record holds every return at full precision: a re-run on its seeds repeats each to the bit
+    # the record holds every return at full precision: a re-run on its seeds repeats each to the
+    # bit, however the episodes are shared out between workers and in whatever order
     again = sandbox.episode_returns(TASK, policy, list(reversed(one["seeds"])), QUICK)
     assert list(reversed(again.tolist())) == one["returns"]
     assert json.loads(json.dumps(one)) == one
