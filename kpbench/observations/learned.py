@@ -4,8 +4,9 @@
 
 Each task version pins the sha256 of its weights (``TaskSpec.weights_sha256``); the shipped file
 with that sha256 is found through ``weights.manifest``, so retrained weights are a new task
-version and old results stay comparable. The network runs in onnxruntime, exported in memory from
-the pinned safetensors. Torch is imported only when a learned-kp env is made.
+version and old results stay comparable. The network runs in onnxruntime, from the ONNX graph
+exported once from the pinned safetensors (``graphs``: shipped beside the shipped weights, cached
+for others). Torch is imported only to export a graph that is neither shipped nor cached.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import numpy as np
 from gymnasium import spaces
 
 from kpbench import camera
-from kpbench.observations import weights
+from kpbench.observations import graphs, weights
 from kpbench.observations.base import ObservationProvider, StepView
 
 if TYPE_CHECKING:
@@ -36,9 +37,16 @@ def _space(task: TaskSpec, sizes: Sizes, keypoints: int) -> spaces.Box:
 
 
 def _check_probe_frame(detector: OnnxDetector, path: Path) -> None:
-    """Refuses a detector whose outputs on a black frame are not finite: finite weights can still
-    overflow, and NaN keypoints would fall outside the observation space on every step."""
+    """Refuses a detector whose outputs on a black frame are not finite (finite weights can still
+    overflow, and NaN keypoints would fall outside the observation space on every step), or not
+    the K keypoints its card says."""
     keypoints, confidence = detector(np.zeros((1, *detector.frame_shape), dtype=np.uint8))
+    k = detector.config.keypoints
+    if keypoints.shape != (1, k, 2) or confidence.shape != (1, k):
+        raise weights.WeightsError(
+            f"{path}: the detector's graph gives keypoints {keypoints.shape}, not the {k} its card says; "
+            "save the detector again"
+        )
     if not (np.isfinite(keypoints).all() and np.isfinite(confidence).all()):
         raise weights.WeightsError(
             f"{path}: NaN or infinite keypoints on a black frame: train the detector again, or use other weights"
@@ -62,15 +70,15 @@ class LearnedKeypoints(ObservationProvider):
                 f"{path}: weights sha256 {digest[:12]} are not the {str(task.weights_sha256)[:12]} that {task.id} "
                 "pins; reinstall kpbench, or pass weights=FOLDER to use your own"
             )
-        network, self.card = weights.load(path)
-        if network.config.frame_shape != task.render.frame_shape:
+        self.card, config = weights.read_card(path)
+        if config.frame_shape != task.render.frame_shape:
             raise weights.WeightsError(
-                f"{path}: the detector reads {network.config.frame_shape} frames, {task.id} renders "
+                f"{path}: the detector reads {config.frame_shape} frames, {task.id} renders "
                 f"{task.render.frame_shape}; train one on this task's frames"
             )
-        self.detector = OnnxDetector(network)
+        self.detector = OnnxDetector.from_graph(graphs.detector_graph(path, digest, config), config)
         _check_probe_frame(self.detector, path)
-        self.num_keypoints = network.config.keypoints
+        self.num_keypoints = config.keypoints
         super().__init__(robot, task, weights_folder)
 
     @classmethod

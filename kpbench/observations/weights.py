@@ -2,8 +2,9 @@
 kpbench ships, addressed by content.
 
 ``shipped/manifest.json`` maps each shipped weights file's sha256 to its folder, so the pin of a
-task version (``TaskSpec.weights_sha256``) alone finds its file. Torch is imported only by
-``save`` and ``load``.
+task version (``TaskSpec.weights_sha256``) alone finds its file, and to the sha256 of the ONNX
+graph exported from them (``detector.onnx`` beside them; ``graphs``). Torch is imported only by
+``save``, ``load`` and ``add_to_manifest``; ``read_card`` checks a detector's card without it.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 from kpbench.errors import KpbenchError
 from kpbench.fileio import atomic_path, file_sha256, load_torch_state, write_json_atomic
+from kpbench.observations.architecture import DetectorConfig
 
 if TYPE_CHECKING:
     from kpbench.observations.network import KeypointDetector
@@ -48,6 +50,11 @@ def manifest() -> dict[str, str]:
     return dict(json.loads(MANIFEST.read_text())["weights"])
 
 
+def shipped_graphs() -> dict[str, str]:
+    """weights sha256 -> sha256 of the ONNX graph (``detector.onnx``) shipped beside those weights."""
+    return dict(json.loads(MANIFEST.read_text()).get("graphs", {}))
+
+
 def shipped(sha256: str) -> Path:
     """The folder of the shipped weights whose file has ``sha256``."""
     folder = manifest().get(sha256)
@@ -59,12 +66,18 @@ def shipped(sha256: str) -> Path:
 
 
 def add_to_manifest(folder: str | os.PathLike) -> str:
-    """Lists a folder of ``SHIPPED`` in the manifest under its weights' sha256; returns the sha256."""
+    """Lists a folder of ``SHIPPED`` in the manifest under its weights' sha256, exporting its
+    ONNX graph beside them (``detector.onnx``, needs torch) and recording the graph's sha256;
+    returns the weights' sha256."""
+    from kpbench.observations.graphs import write_graph
+
     folder = Path(folder)
     if folder.resolve().parent != SHIPPED.resolve():
         raise WeightsError(f"{folder}: shipped weights live directly in {SHIPPED}")
     digest = weights_sha256(folder)
-    write_json_atomic(MANIFEST, {"format": 1, "weights": {**manifest(), digest: folder.name}}, end="\n")
+    graph_digest = write_graph(folder)
+    entries = {"weights": {**manifest(), digest: folder.name}, "graphs": {**shipped_graphs(), digest: graph_digest}}
+    write_json_atomic(MANIFEST, {"format": 1, **entries}, end="\n")
     return digest
 
 
@@ -94,15 +107,10 @@ def save(detector: KeypointDetector, directory: str | os.PathLike, card: dict[st
     return directory / WEIGHTS
 
 
-def load(path: str | os.PathLike) -> tuple[KeypointDetector, dict[str, Any]]:
-    """A detector (in eval mode) from a directory or its ``detector.safetensors``, and its card.
-    Refuses a file whose sha256 is not the card's, that is not safetensors, that does not fit the
-    card's config, or that holds NaN or infinite values."""
-    from safetensors import SafetensorError
-    from safetensors.torch import load_file
-
-    from kpbench.observations.network import DetectorConfig, KeypointDetector
-
+def read_card(path: str | os.PathLike) -> tuple[dict[str, Any], DetectorConfig]:
+    """The card of a detector (a directory or its ``detector.safetensors``) and its config, read
+    without torch; refuses a folder without both files, a weights file whose sha256 is not the
+    card's, or a config that is not one."""
     path = Path(path)
     if not path.exists():
         raise WeightsError(f"{path}: no such detector (expected a folder with {WEIGHTS} and {CONFIG})")
@@ -112,6 +120,23 @@ def load(path: str | os.PathLike) -> tuple[KeypointDetector, dict[str, Any]]:
         raise WeightsError(f"{directory}: expected {WEIGHTS} and {CONFIG} there")  # a folder without them
     meta = card(directory)
     _check_sha256(weights, meta)
+    try:
+        return meta, DetectorConfig(**meta["config"])
+    except (ValueError, KeyError, TypeError) as error:
+        raise WeightsError(f"{config}: not a detector config ({str(error).splitlines()[0]})") from None
+
+
+def load(path: str | os.PathLike) -> tuple[KeypointDetector, dict[str, Any]]:
+    """A detector (in eval mode) from a directory or its ``detector.safetensors``, and its card.
+    Refuses what ``read_card`` refuses, and a file that is not safetensors, that does not fit the
+    card's config, or that holds NaN or infinite values."""
+    from safetensors import SafetensorError
+    from safetensors.torch import load_file
+
+    from kpbench.observations.network import KeypointDetector
+
+    meta, config = read_card(path)
+    weights = weights_file(path)
     try:
         state = load_file(str(weights))
     except (SafetensorError, OSError) as error:
@@ -124,7 +149,7 @@ def load(path: str | os.PathLike) -> tuple[KeypointDetector, dict[str, Any]]:
             f"{weights}: NaN or infinite values in {len(broken)} tensors ({broken[0]}, ...): train it again"
         )
     try:
-        detector = KeypointDetector(DetectorConfig(**meta["config"]))
+        detector = KeypointDetector(config)
         detector.load_state_dict(state)
     except (ValueError, KeyError, TypeError, RuntimeError) as error:
         raise WeightsError(f"{weights}: not weights for its {CONFIG} ({str(error).splitlines()[0]})") from None
