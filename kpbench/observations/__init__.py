@@ -1,6 +1,7 @@
 """Observation providers: what a policy sees. One class per observation type, all listed in
 ``BUILT_IN``; other packages add theirs through the ``kpbench.observations`` entry-point group
-(as Gymnasium's plugins do), read once when kpbench is imported.
+(as Gymnasium's plugins do), read once when kpbench is imported, never in place of a built-in
+and never allowed to change one (``plugins``; ``KPBENCH_NO_PLUGINS=1`` loads none).
 
     [project.entry-points."kpbench.observations"]   # in the other package's metadata
     heights = "my_package.heights:Heights"          # an ObservationProvider subclass
@@ -12,11 +13,11 @@ needing weights (``needs_weights``), which exist where the registry pins weights
 from __future__ import annotations
 
 import warnings
-from importlib import metadata
 from types import MappingProxyType
 
 from gymnasium import spaces
 
+from kpbench.observations import plugins
 from kpbench.observations.base import ObservationProvider, StepView
 from kpbench.observations.learned import LearnedKeypoints
 from kpbench.observations.pixels import Pixels
@@ -24,22 +25,15 @@ from kpbench.observations.state import Joints, TrueKeypoints
 from kpbench.spec import TaskSpec
 
 ENTRY_POINT_GROUP = "kpbench.observations"
+NO_PLUGINS = plugins.NO_PLUGINS  # the environment variable that turns plug-ins off
 BUILT_IN: tuple[type[ObservationProvider], ...] = (Joints, TrueKeypoints, Pixels, LearnedKeypoints)
 
 
 def _plugins() -> list[type[ObservationProvider]]:
-    found = []
-    for entry in metadata.entry_points(group=ENTRY_POINT_GROUP):
-        try:
-            provider = entry.load()
-        except Exception as error:  # a broken plug-in must not break kpbench's own tasks
-            warnings.warn(f"kpbench: observation plug-in {entry.value!r} failed to load ({error})", stacklevel=2)
-            continue
-        if not (isinstance(provider, type) and issubclass(provider, ObservationProvider)):
-            warnings.warn(f"kpbench: plug-in {entry.value!r} is not an ObservationProvider; skipped", stacklevel=2)
-            continue
-        found.append(provider)
-    return found
+    # imported first, so that the guard records them before any plug-in can touch them
+    from kpbench.observations import graphs, onnx_detector  # noqa: F401
+
+    return plugins.load(ENTRY_POINT_GROUP, ObservationProvider, [provider.name for provider in BUILT_IN])
 
 
 def _by_name(providers: list[type[ObservationProvider]]) -> MappingProxyType:
@@ -66,6 +60,7 @@ def observation_space(task: TaskSpec) -> spaces.Box:
 
 __all__ = [
     "BUILT_IN",
+    "NO_PLUGINS",
     "PROVIDERS",
     "Joints",
     "LearnedKeypoints",

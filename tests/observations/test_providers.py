@@ -1,4 +1,3 @@
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -9,6 +8,7 @@ import pytest
 import kpbench
 from kpbench import observations
 
+from .plugins import install_plugin
 from conftest import random_actions
 
 
@@ -116,12 +116,7 @@ print("plug-in ok")
 
 def _install_plugin(folder: Path, entry: str) -> dict:
     """A distribution on sys.path whose metadata declares one kpbench.observations entry point."""
-    (folder / "kpbench_test_plugin.py").write_text(PLUGIN)
-    info = folder / "kpbench_test_plugin-0.1.dist-info"
-    info.mkdir()
-    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: kpbench-test-plugin\nVersion: 0.1\n")
-    (info / "entry_points.txt").write_text(f"[{observations.ENTRY_POINT_GROUP}]\n{entry}\n")
-    return {**os.environ, "PYTHONPATH": os.pathsep.join([str(folder), os.environ.get("PYTHONPATH", "")])}
+    return install_plugin(folder, PLUGIN, [entry])
 
 
 def test_a_plugin_provider_is_one_entry_point(tmp_path):
