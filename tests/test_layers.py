@@ -20,6 +20,7 @@ FLOORS = {
     "workers": 7,  # the two ends of the async vector env's worker processes
     "vector": 8,
     **dict.fromkeys(("loops", "rollout"), 9),  # timed env loops of the benches; episodes as pictures
+    "evaluation": 9,  # policies run on vector envs: the episode loop, the seed plan, the ONNX runner
     **dict.fromkeys(("datasets", "rl", "bench"), 10),  # consumers of envs
     **dict.fromkeys(("detector", "scoring"), 11),  # detector training reads datasets; scoring runs policies
     "env_cli": 12,

@@ -12,6 +12,7 @@ import numpy as np
 
 from kpbench.env import KeypointEnv
 from kpbench.errors import InvalidArgumentError
+from kpbench.evaluation import OnnxPolicy
 
 
 @dataclasses.dataclass
@@ -85,7 +86,8 @@ class RandomPoses(Source):
 
 class Policy(Source):
     """An exported ONNX policy (observation -> action, as the baselines export them) acting on
-    the task's own observation, with Gaussian action noise of std ``noise``."""
+    the task's own observation, with Gaussian action noise of std ``noise``; run by
+    ``kpbench.evaluation.OnnxPolicy``, with its checks."""
 
     def __init__(self, path: str, noise: float = 0.3) -> None:
         self.name = f"policy:{path}"
@@ -94,7 +96,7 @@ class Policy(Source):
             raise InvalidArgumentError(
                 f"policy {path}: only exported .onnx policies can be collected with, not checkpoints"
             )
-        self._session = None
+        self._policy: OnnxPolicy | None = None
 
     def check(self) -> None:
         # Checked when a collection starts, not when a plan is read: the catalogue's policy paths
@@ -106,15 +108,9 @@ class Policy(Source):
             )
 
     def _act(self, observation: np.ndarray) -> np.ndarray:
-        if self._session is None:
-            try:
-                import onnxruntime
-            except ImportError:
-                raise InvalidArgumentError("policy sources need onnxruntime: pip install onnxruntime") from None
-            self._session = onnxruntime.InferenceSession(str(self.path), providers=["CPUExecutionProvider"])
-            self._input = self._session.get_inputs()[0].name
-        batch = np.asarray(observation, dtype=np.float32)[None]
-        return np.asarray(self._session.run(None, {self._input: batch})[0][0], dtype=np.float64)
+        if self._policy is None:
+            self._policy = OnnxPolicy(self.path, threads=0)  # 0: onnxruntime's default, as collected before
+        return np.asarray(self._policy(observation)[0], dtype=np.float64)
 
     def episodes(self, env, rng, count, steps):
         for _ in range(count):

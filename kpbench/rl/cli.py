@@ -43,8 +43,8 @@ def _train(args: argparse.Namespace) -> None:
 
 
 def _evaluate(args: argparse.Namespace) -> None:
+    from kpbench.evaluation import evaluate_onnx
     from kpbench.fileio import write_json_atomic
-    from kpbench.rl.evaluate import evaluate_onnx
 
     options = {"include_confidence": True} if args.include_confidence else {}
     report = evaluate_onnx(args.task_id, args.policy, args.episodes, args.seed, args.vectorization, **options)
