@@ -43,8 +43,8 @@ class SandboxError(KpbenchError):
 @dataclass(frozen=True)
 class Limits:
     """What one policy run may use. A worker starts (imports MuJoCo, dm_control and onnxruntime,
-    builds its envs) in about 1-2 s and 2 GB of address space; 50 learned-kp episodes with their
-    rendering take about 5 GB and up to 6 s an episode on a busy 2-core machine."""
+    builds an env) in about 1.2 s of CPU and under 1 GB of address space; 50 learned-kp episodes
+    with their rendering take about 5 GB and up to 6 s an episode on a busy 2-core machine."""
 
     startup_seconds: float = 120.0
     seconds_per_episode: float = 30.0
