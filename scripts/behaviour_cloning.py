@@ -19,8 +19,8 @@ import numpy as np
 import torch  # before dm_control (kpbench): see the README's notes on CUDA builds
 
 from kpbench import datasets, registry
+from kpbench.evaluation import EVALUATION_SEED, run_episodes
 from kpbench.fileio import portable_path
-from kpbench.rl.evaluate import EVALUATION_SEED, run_episodes
 from kpbench.vector import make_vec
 
 

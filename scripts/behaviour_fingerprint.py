@@ -95,7 +95,7 @@ def dataset() -> dict:
 
 
 def returns() -> dict:
-    from kpbench.rl.evaluate import evaluate_onnx
+    from kpbench.evaluation import evaluate_onnx
 
     out = {}
     for name in POLICIES:

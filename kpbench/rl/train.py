@@ -37,9 +37,9 @@ from tqdm import tqdm
 
 from kpbench import registry, software, timing
 from kpbench.errors import KpbenchError
+from kpbench.evaluation import EVALUATION_SEED, MAX_TRAINING_SEED, TRAINING_SEED_STRIDE, run_episodes, summary
 from kpbench.fileio import atomic_path, file_sha256, load_torch_state, write_json_atomic
 from kpbench.rl import config as configs
-from kpbench.rl.evaluate import EVALUATION_SEED, MAX_TRAINING_SEED, TRAINING_SEED_STRIDE, run_episodes, summary
 from kpbench.rl.policy import export_onnx
 from kpbench.rl.timed_update import TimedUpdate
 from kpbench.rl.vecenv import OBSERVATION_GROUP, RslRlVecEnv, observation_group
