@@ -22,6 +22,7 @@ setup(
         "kpbench",
         "kpbench.datasets",
         "kpbench.detector",
+        "kpbench.evaluation",
         "kpbench.observations",
         "kpbench.rl",
         "kpbench.scoring",

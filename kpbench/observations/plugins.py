@@ -12,8 +12,9 @@ break kpbench or change a built-in observation.
   changed, added or removed anything there (``Joints.observe = ...``) has it undone and is skipped,
   and the warning says so.
 - With the environment variable ``NO_PLUGINS`` set (``KPBENCH_NO_PLUGINS=1``), no plug-in is
-  loaded at all: the scoring sandbox's workers set it, since code running in a process can patch
-  anything there (Gymnasium, numpy) and only not running it keeps a measurement the built-ins' own.
+  loaded at all: the scoring sandbox's workers set it. The guard above covers kpbench's
+  observation code at import time only; code running in a process can patch anything there
+  (Gymnasium, numpy), now or later, and only not running it keeps a measurement the built-ins' own.
 """
 
 from __future__ import annotations
