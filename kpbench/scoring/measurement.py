@@ -28,7 +28,6 @@ import datetime
 import hashlib
 import math
 import os
-import secrets
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -38,6 +37,7 @@ import numpy as np
 
 from kpbench import software, timing
 from kpbench.errors import KpbenchError, WriteError
+from kpbench.evaluation import MEASUREMENT_SEEDS, draw_seeds
 from kpbench.fileio import write_json_atomic
 from kpbench.scoring import reading, sandbox
 
@@ -46,7 +46,7 @@ if TYPE_CHECKING:
 
 MEASUREMENTS_FILE = "measurements.json"
 FORMAT = 1
-SEED_LOW, SEED_HIGH = 2**31, 2**32
+SEED_LOW, SEED_HIGH = MEASUREMENT_SEEDS.start, MEASUREMENT_SEEDS.stop
 MAX_RETURN = 1000.0
 MEASURE = "kpbench score --measure"
 
@@ -84,18 +84,6 @@ class Plan:
 
 DEFAULT_PLAN = Plan()
 Run = Callable[[Sequence[int]], np.ndarray]  # seeds -> one episode's return per seed, in order
-
-
-def draw_seeds(count: int, taken: Sequence[int] = ()) -> list[int]:
-    """``count`` distinct evaluation seeds in [``SEED_LOW``, ``SEED_HIGH``) from the OS's entropy,
-    none of them in ``taken``: nobody, the measurer included, knows them before they are drawn."""
-    seen, seeds = set(taken), []
-    while len(seeds) < count:
-        seed = SEED_LOW + secrets.randbelow(SEED_HIGH - SEED_LOW)
-        if seed not in seen:
-            seen.add(seed)
-            seeds.append(seed)
-    return seeds
 
 
 def spread(returns: Sequence[float]) -> float:
