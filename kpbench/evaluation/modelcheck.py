@@ -42,7 +42,7 @@ def _varint(data: memoryview, at: int) -> tuple[int, int]:
     value, shift = 0, 0
     while True:
         if at >= len(data) or shift > 63:
-            raise ModelError("a truncated or malformed protobuf varint")
+            raise ModelError("not a readable ONNX policy (a truncated or malformed protobuf varint)")
         byte = data[at]
         value |= (byte & 0x7F) << shift
         at, shift = at + 1, shift + 7
@@ -66,9 +66,9 @@ def _fields(data: memoryview) -> Iterator[tuple[int, int, memoryview | int]]:
         elif wire in (1, 5):
             size = 8 if wire == 1 else 4
         else:  # groups (3, 4) are not in onnx.proto; anything else is not protobuf
-            raise ModelError(f"protobuf wire type {wire} where onnx.proto has none")
+            raise ModelError(f"not a readable ONNX policy (protobuf wire type {wire}, which onnx.proto never uses)")
         if at + size > len(data):
-            raise ModelError("a protobuf field runs past the end of the file")
+            raise ModelError("not a readable ONNX policy (a protobuf field runs past the end of the file)")
         yield number, wire, data[at : at + size]
         at += size
 
@@ -159,4 +159,4 @@ def check_model(model: bytes) -> None:
             graphs += 1
             _check_graph(value, 0)
     if not graphs:
-        raise ModelError("no graph in it: not an ONNX model")
+        raise ModelError("not a readable ONNX policy (no graph in it)")
