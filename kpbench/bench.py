@@ -1,12 +1,16 @@
-"""``kpbench bench``: env steps/s of every observation type and background, beside the raw
-dm_control loops measured in the same run."""
+"""``kpbench bench env``: env steps/s of every observation type and background, beside the raw
+dm_control loops measured in the same run; and ``kpbench bench cli``: the CPU time of the commands
+that should answer at once."""
 
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
+import statistics
 import subprocess
 import sys
+import time
 from collections.abc import Iterable
 
 from tqdm import tqdm
@@ -155,4 +159,90 @@ def write_json(rows: list[Row], path: str, seconds: float, steal: float) -> None
         repeats=REPEATS,
         cpu_steal_fraction=steal,
         mujoco_gl=os.environ.get("MUJOCO_GL"),
+    )
+
+
+# ``kpbench bench cli``: the CPU time of each command that should answer at once, each in a fresh
+# interpreter as a user runs it, measured by the kernel's accounting of the child (user + system:
+# what waiting for it costs on idle cores; wall time on busy cores is longer and is shown too).
+CLI_FLOORS = (
+    ("python -c pass", ["-c", "pass"]),
+    ("python -c 'import gymnasium'", ["-c", "import gymnasium"]),
+    ("python -c 'import kpbench'", ["-c", "import kpbench"]),
+)
+HELP_TARGET_S = 0.3  # --version, --help and every COMMAND --help
+QUERY_TARGET_S = 1.0  # list and info
+_COMMANDS = (
+    "import json, sys; from kpbench import cli, clitools; "
+    "json.dump(clitools.command_paths(cli.build_parser()), sys.stdout)"
+)
+
+
+@dataclasses.dataclass
+class CliRow:
+    """One command line: its CPU seconds (best and median of the repeats) and wall seconds."""
+
+    command: str
+    target_s: float | None
+    cpu_s: float
+    cpu_median_s: float
+    wall_s: float
+
+
+def child_seconds(arguments: list[str]) -> tuple[float, float]:
+    """(CPU seconds, wall seconds) of ``python ARGUMENTS`` run to its end, output discarded."""
+    start = time.perf_counter()
+    child = subprocess.Popen([sys.executable, *arguments], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    _, status, usage = os.wait4(child.pid, 0)
+    wall = time.perf_counter() - start
+    child.returncode = os.waitstatus_to_exitcode(status)
+    if child.returncode != 0:
+        raise RuntimeError(f"`python {' '.join(arguments)}` exited {child.returncode}")
+    return usage.ru_utime + usage.ru_stime, wall
+
+
+def cli_lines(task_id: str = "walker-learned-kp") -> list[tuple[str, list[str], float | None]]:
+    """(label, python arguments, target) of the floors, ``--version``, ``--help``, every
+    ``COMMAND --help``, ``list`` and ``info TASK_ID``."""
+    listed = subprocess.run([sys.executable, "-c", _COMMANDS], capture_output=True, text=True, check=True)
+    commands = [["--version"], ["--help"], *([*c, "--help"] for c in json.loads(listed.stdout))]
+    lines = [(label, arguments, None) for label, arguments in CLI_FLOORS]
+    lines += [(f"kpbench {' '.join(c)}", ["-m", "kpbench.cli", *c], HELP_TARGET_S) for c in commands]
+    for command in (["list"], ["info", task_id]):
+        lines.append((f"kpbench {' '.join(command)}", ["-m", "kpbench.cli", *command], QUERY_TARGET_S))
+    return lines
+
+
+def run_cli(repeats: int = 5, task_id: str = "walker-learned-kp") -> list[CliRow]:
+    """A row per line of ``cli_lines``, each run ``repeats`` times in turn with the others (so
+    that a burst of load elsewhere spreads over all of them), after one warm-up run of each
+    (which also fills the model-sizes cache that ``list`` reads)."""
+    lines = cli_lines(task_id)
+    for _, arguments, _ in lines:
+        child_seconds(arguments)
+    measured: list[list[tuple[float, float]]] = [[] for _ in lines]
+    for _ in tqdm(range(repeats), desc="kpbench bench cli", unit="round"):
+        for times, (_, arguments, _) in zip(measured, lines):
+            times.append(child_seconds(arguments))
+    rows = []
+    for (label, _, target), times in zip(lines, measured):
+        cpu = [c for c, _ in times]
+        rows.append(CliRow(label, target, min(cpu), statistics.median(cpu), min(w for _, w in times)))
+    return rows
+
+
+def cli_table(rows: list[CliRow]) -> str:
+    """The rows as a fixed-width text table, each command against its target."""
+    width = max(len(r.command) for r in rows)
+    lines = [f"{'command':{width}} {'CPU s':>6} {'median':>6} {'wall s':>6} {'target':>6}", "-" * (width + 30)]
+    for r in rows:
+        verdict = "" if r.target_s is None else f" {r.target_s:6.1f} {'ok' if r.cpu_s < r.target_s else 'OVER'}"
+        lines.append(f"{r.command:{width}} {r.cpu_s:6.3f} {r.cpu_median_s:6.3f} {r.wall_s:6.3f}{verdict}")
+    return "\n".join(lines)
+
+
+def write_cli_json(rows: list[CliRow], path: str, repeats: int, steal: float) -> None:
+    """Writes the rows of ``run_cli`` as the bench's JSON report (``timing.write_report``)."""
+    timing.write_report(
+        path, [dataclasses.asdict(r) for r in rows], repeats=repeats, cpu_steal_fraction=steal, cpus=os.cpu_count()
     )

@@ -18,7 +18,7 @@ from kpbench.errors import KpbenchError
 BENCH_DESCRIPTION = (
     "Speed benchmarks, each printing a table (--json FILE: also as JSON): env (steps/s against raw "
     "dm_control), data (dataset collection and reading), detector (inference, training, learned-kp envs), "
-    "train (PPO training throughput). `kpbench bench` with no benchmark named runs env (deprecated)."
+    "train (PPO training throughput), cli (CPU time of the commands that answer at once)."
 )
 
 
@@ -39,12 +39,12 @@ def build_parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     env_cli.add_commands(commands)
     bench = commands.add_parser(
-        "bench", help="speed benchmarks: env, data, detector, train", description=BENCH_DESCRIPTION
+        "bench", help="speed benchmarks: env, data, detector, train, cli", description=BENCH_DESCRIPTION
     )
-    benchmarks = bench.add_subparsers(dest="benchmark", metavar="BENCHMARK")
+    benchmarks = bench.add_subparsers(dest="benchmark", required=True, metavar="BENCHMARK")
     for package in (env_cli, datasets_cli, detector_cli, rl_cli):
         package.BENCHMARK.add_to(benchmarks)
-    env_cli.add_legacy_bench(bench)
+    env_cli.CLI_BENCHMARK.add_to(benchmarks)
     for package in (datasets_cli, detector_cli, rl_cli, scoring_cli):
         package.add_commands(commands)
     return parser

@@ -1,14 +1,24 @@
-"""What the command modules share: benchmarks (``kpbench bench NAME``: a table, ``--json``), and
-the deprecated spellings that keep working for a version."""
+"""What the command modules share: benchmarks (``kpbench bench NAME``: a table, ``--json``) and
+the walk over every (sub)command."""
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import sys
 from collections.abc import Callable
 
 Run = Callable[[argparse.Namespace], None]
+
+
+def command_paths(parser: argparse.ArgumentParser, prefix: tuple[str, ...] = ()) -> list[list[str]]:
+    """Every (sub)command of ``parser``, as the words that name it (``["data", "verify"]``)."""
+    paths = []
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                paths.append([*prefix, name])
+                paths.extend(command_paths(sub, (*prefix, name)))
+    return paths
 
 
 def add_json_option(parser: argparse.ArgumentParser, what: str = "results") -> None:
@@ -23,21 +33,6 @@ def print_table(table: str, json_path: str | None, write_json: Callable[[str], N
     if json_path:
         write_json(json_path)
         print(f"wrote {json_path}")
-
-
-def deprecated(run: Run, old: str, new: str) -> Run:
-    """``run`` behind a one-line notice on stderr that ``old`` is now spelled ``new``."""
-
-    def run_deprecated(args: argparse.Namespace) -> None:
-        print(f"kpbench: `{old}` is deprecated and goes in the next version; use `{new}`", file=sys.stderr)
-        run(args)
-
-    return run_deprecated
-
-
-def deprecated_help(new: str) -> str:
-    """The help line of a deprecated spelling of ``new``."""
-    return f"deprecated spelling of `{new}`"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -55,11 +50,3 @@ class Benchmark:
         parser = benchmarks.add_parser(self.name, help=self.help, description=self.description)
         self.add_options(parser)
         parser.set_defaults(run=self.run)
-
-    def add_old_spelling(self, commands: argparse._SubParsersAction, name: str, old: str) -> None:
-        """Adds ``name`` to ``commands`` (spelled in full: ``old``), the same benchmark behind a
-        deprecation notice."""
-        new = f"kpbench bench {self.name}"
-        parser = commands.add_parser(name, help=deprecated_help(new), description=self.description)
-        self.add_options(parser)
-        parser.set_defaults(run=deprecated(self.run, old, new))

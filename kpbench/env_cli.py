@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 from pathlib import Path
 
 import kpbench
-from kpbench import clitools, media, registry, rollout, timing
+from kpbench import clitools, registry
 from kpbench.backgrounds import BACKGROUNDS
 from kpbench.errors import InvalidArgumentError
 from kpbench.observations import PROVIDERS
@@ -31,21 +32,29 @@ def _list(args: argparse.Namespace) -> None:
 
 
 def _info(args: argparse.Namespace) -> None:
+    # From the spec and the model's sizes alone, as the env makes them: no env, renderer or detector.
+    import numpy as np
+    from gymnasium import spaces
+
+    from kpbench.observations import observation_space
+    from kpbench.robot import model_sizes
+
     task = kpbench.spec(args.id)
-    env = kpbench.make(task.id)
+    domain = DOMAINS[task.domain]
     described = task.describe()
     described.update(
         gym_id=task.gym_id,
-        observation_space=str(env.observation_space),
-        action_space=str(env.action_space),
-        keypoints=list(env.robot.keypoint_names),
-        joint_positions=list(env.robot.joint_names),
+        observation_space=str(observation_space(task)),
+        action_space=str(spaces.Box(-1.0, 1.0, (model_sizes(task).actions,), np.float32)),
+        keypoints=list(domain.keypoint_names),
+        joint_positions=list(domain.joint_positions),
     )
-    env.close()
     print(json.dumps(described, indent=2, default=str))
 
 
 def _render(args: argparse.Namespace) -> None:
+    from kpbench import media, rollout
+
     out = Path(args.out)
     if out.suffix.lower() not in VIDEO_SUFFIXES + IMAGE_SUFFIXES:
         raise InvalidArgumentError(f"--out {out}: the file must end in .png (last frame) or .mp4 (every frame)")
@@ -64,7 +73,7 @@ def _render(args: argparse.Namespace) -> None:
 
 
 def _bench(args: argparse.Namespace) -> None:
-    from kpbench import bench
+    from kpbench import bench, timing
 
     before = timing.cpu_times()
     rows = bench.run(args.domains, args.observations, args.backgrounds, seconds=args.seconds, vector=not args.no_vector)
@@ -104,18 +113,13 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
     p.set_defaults(run=_render)
 
 
-def _add_bench_options(p: argparse.ArgumentParser, shown: bool = True) -> None:
-    def described(text: str | None) -> str | None:
-        return text if shown else argparse.SUPPRESS
-
-    p.add_argument("--json", metavar="FILE", help=described("also write the results as JSON"))
-    p.add_argument("--seconds", type=float, default=2.0, help=described("timing per configuration (default 2)"))
-    p.add_argument("--domains", nargs="+", default=list(DOMAINS), choices=list(DOMAINS), help=described(None))
-    p.add_argument("--observations", nargs="+", default=list(PROVIDERS), choices=list(PROVIDERS), help=described(None))
-    p.add_argument(
-        "--backgrounds", nargs="+", default=list(BACKGROUNDS), choices=list(BACKGROUNDS), help=described(None)
-    )
-    p.add_argument("--no-vector", action="store_true", help=described("skip the async x2 vector envs"))
+def _add_bench_options(p: argparse.ArgumentParser) -> None:
+    clitools.add_json_option(p)
+    p.add_argument("--seconds", type=float, default=2.0, help="timing per configuration (default 2)")
+    p.add_argument("--domains", nargs="+", default=list(DOMAINS), choices=list(DOMAINS))
+    p.add_argument("--observations", nargs="+", default=list(PROVIDERS), choices=list(PROVIDERS))
+    p.add_argument("--backgrounds", nargs="+", default=list(BACKGROUNDS), choices=list(BACKGROUNDS))
+    p.add_argument("--no-vector", action="store_true", help="skip the async x2 vector envs")
 
 
 BENCHMARK = clitools.Benchmark(
@@ -128,8 +132,33 @@ BENCHMARK = clitools.Benchmark(
 )
 
 
-def add_legacy_bench(bench: argparse.ArgumentParser) -> None:
-    """``kpbench bench [OPTIONS]`` with no benchmark named: the env benchmark, deprecated (its
-    options are accepted but not listed in ``kpbench bench --help``)."""
-    _add_bench_options(bench, shown=False)
-    bench.set_defaults(run=clitools.deprecated(_bench, "kpbench bench [OPTIONS]", "kpbench bench env [OPTIONS]"))
+def _bench_cli(args: argparse.Namespace) -> None:
+    from kpbench import bench, timing
+
+    if args.repeats < 1:
+        raise InvalidArgumentError(f"--repeats must be >= 1, got {args.repeats}")
+    before = timing.cpu_times()
+    rows = bench.run_cli(args.repeats, args.id)
+    steal = timing.steal_fraction(before, timing.cpu_times())
+    table = bench.cli_table(rows) + (
+        f"\nCPU s: user + system of the child, best of {args.repeats} (median beside it); "
+        f"{os.cpu_count()} CPUs, {steal:.1%} of CPU time stolen by the hypervisor during the run"
+    )
+    clitools.print_table(table, args.json, lambda path: bench.write_cli_json(rows, path, args.repeats, steal))
+
+
+def _add_bench_cli_options(p: argparse.ArgumentParser) -> None:
+    clitools.add_json_option(p)
+    p.add_argument("--repeats", type=int, default=5, help="runs of each command line (default 5)")
+    p.add_argument("--id", default="walker-learned-kp", help="the task of `kpbench info` (default walker-learned-kp)")
+
+
+CLI_BENCHMARK = clitools.Benchmark(
+    "cli",
+    help="CPU time of --version, --help, every COMMAND --help, list and info",
+    description="CPU seconds (user + system) of each command that should answer at once, each in a fresh "
+    "interpreter, beside the floors (Python alone, importing Gymnasium, importing kpbench) measured in the same run.",
+    add_options=_add_bench_cli_options,
+    run=_bench_cli,
+)
+

@@ -10,12 +10,14 @@ from __future__ import annotations
 import atexit
 import weakref
 
-import mujoco
 import numpy as np
 
 from kpbench import glbackend
 from kpbench.errors import RenderBackendError
+from kpbench.lazy import lazy_module
 from kpbench.spec import RenderSettings
+
+mujoco = lazy_module("mujoco")  # executed on first use: importing this module stays cheap
 
 #: Geom group that background settings use to hide a geom from the camera (physics unaffected).
 HIDDEN_GEOM_GROUP = 5

@@ -6,18 +6,28 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import functools
+import hashlib
+import inspect
+import json
 import logging
+import os
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
+from importlib import metadata
+from pathlib import Path
+from typing import TYPE_CHECKING
 
-import mujoco
 import numpy as np
 
 from kpbench import camera
 from kpbench.domain import Domain, Keypoint
+from kpbench.fileio import write_json_atomic
 from kpbench.rendering import HIDDEN_GEOM_GROUP
 from kpbench.spec import RenderSettings, TaskSpec
 from kpbench.tasks import DOMAINS
+
+if TYPE_CHECKING:  # imported where used: sizes from the cache (kpbench list) load no MuJoCo
+    import mujoco
 
 SITE_PREFIX = "kpbench_"
 
@@ -74,11 +84,45 @@ def quiet_model_warnings():
         logger.setLevel(level)
 
 
+def _sizes_cache() -> Path:
+    return Path(os.environ.get("KPBENCH_HOME") or Path.home() / ".cache" / "kpbench") / "model-sizes.json"
+
+
+def _sizes_key(domain: Domain) -> str:
+    """What decides a domain's nv and nu: its module's source (which edits the XML), and the
+    dm_control (which ships the XML) and MuJoCo (which compiles it) installed."""
+    source = Path(inspect.getsourcefile(domain.model_and_assets)).read_bytes()
+    installed = []
+    for distribution in ("mujoco", "dm-control"):
+        try:
+            installed.append(metadata.version(distribution))
+        except metadata.PackageNotFoundError:
+            installed.append("")
+    return ":".join((domain.name, hashlib.sha256(source).hexdigest(), *installed))
+
+
 @functools.cache
 def _model_dims(domain_name: str) -> tuple[int, int]:
-    xml, assets = model_xml(DOMAINS[domain_name])
+    """(nv, nu) of the domain's compiled model. Compiling needs dm_control's suite and MuJoCo
+    (about a second of imports), so the numbers are kept in ``$KPBENCH_HOME/model-sizes.json``
+    under a key naming what decides them; ``kpbench list`` then compiles nothing."""
+    domain = DOMAINS[domain_name]
+    key, cache = _sizes_key(domain), _sizes_cache()
+    try:
+        known = json.loads(cache.read_text())
+    except (OSError, ValueError):  # none yet, or unreadable: compiled and written below
+        known = {}
+    if not isinstance(known, dict):
+        known = {}
+    if isinstance(dims := known.get(key), list) and len(dims) == 2 and all(isinstance(d, int) for d in dims):
+        return dims[0], dims[1]
+    import mujoco
+
+    xml, assets = model_xml(domain)
     with quiet_model_warnings():
         model = mujoco.MjModel.from_xml_string(xml, assets)
+    with contextlib.suppress(OSError):  # a read-only home only costs the next call the compile
+        write_json_atomic(cache, {**known, key: [model.nv, model.nu]})
     return model.nv, model.nu
 
 

@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-from dm_control.suite import base, common
-from dm_control.suite import cheetah as suite_cheetah
 
 from kpbench.domain import Domain, Keypoint
+
+if TYPE_CHECKING:  # imported where used: naming the domains (kpbench list, --help) loads no dm_control
+    from dm_control.suite import base
+    from dm_control.suite import cheetah as suite_cheetah
 
 NAME = "cheetah"
 CONTROL_TIMESTEP = 0.01  # one physics step per control step, as in dm_control's cheetah-run
@@ -31,16 +35,23 @@ KEYPOINTS = (
 
 def model_and_assets() -> tuple[str, dict[str, bytes]]:
     """dm_control's own cheetah XML and its shared assets (skybox, materials, visual)."""
+    from dm_control.suite import cheetah as suite_cheetah
+    from dm_control.suite import common
+
     return suite_cheetah.get_model_and_assets()[0], dict(common.ASSETS)
 
 
 def physics_from_xml(xml: str, assets: dict[str, bytes]) -> suite_cheetah.Physics:
     """dm_control's cheetah ``Physics`` of ``xml``."""
+    from dm_control.suite import cheetah as suite_cheetah
+
     return suite_cheetah.Physics.from_xml_string(xml, assets)
 
 
 def make_task(random: np.random.RandomState) -> base.Task:
     """dm_control's cheetah-run task (reward: forward speed, saturating at 10 m/s)."""
+    from dm_control.suite import cheetah as suite_cheetah
+
     return suite_cheetah.Cheetah(random=random)
 
 

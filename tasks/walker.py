@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
+from typing import TYPE_CHECKING
 
 import numpy as np
-from dm_control.suite import base, common
-from dm_control.suite import walker as suite_walker
 
 from kpbench.domain import Domain, Keypoint
+
+if TYPE_CHECKING:  # imported where used: naming the domains (kpbench list, --help) loads no dm_control
+    from dm_control.suite import base
+    from dm_control.suite import walker as suite_walker
 
 NAME = "walker"
 CONTROL_TIMESTEP = 0.025  # ten physics steps of 2.5 ms, as in dm_control's walker-walk
@@ -40,6 +43,9 @@ KEYPOINTS = (
 def model_and_assets() -> tuple[str, dict[str, bytes]]:
     """dm_control's own walker XML, its left leg recoloured, and its shared assets (skybox,
     materials, visual)."""
+    from dm_control.suite import common
+    from dm_control.suite import walker as suite_walker
+
     return colour_left_leg(suite_walker.get_model_and_assets()[0]), dict(common.ASSETS)
 
 
@@ -55,11 +61,15 @@ def colour_left_leg(xml: str) -> str:
 
 def physics_from_xml(xml: str, assets: dict[str, bytes]) -> suite_walker.Physics:
     """dm_control's walker ``Physics`` of ``xml``."""
+    from dm_control.suite import walker as suite_walker
+
     return suite_walker.Physics.from_xml_string(xml, assets)
 
 
 def make_task(random: np.random.RandomState) -> base.Task:
     """dm_control's walker-walk task (reward: upright, torso height, speed towards 1 m/s)."""
+    from dm_control.suite import walker as suite_walker
+
     return suite_walker.PlanarWalker(move_speed=WALK_SPEED, random=random)
 
 

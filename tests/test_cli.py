@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+import kpbench
 from kpbench import bench, cli, env_cli, loops
 from kpbench.errors import KpbenchError
 
@@ -41,7 +42,105 @@ def test_the_walk_finds_the_groups_and_their_commands():
         "data verify",
         "baselines report",
     } <= names
-    assert {"bench", "data bench", "detector bench", "train-bench", "detector train", "score"} <= names
+    assert {"bench", "bench cli", "detector train", "score"} <= names
+    assert not {"data bench", "detector bench", "train-bench"} & names  # never released: removed
+
+
+# What --help, --version and list may not import: each of these takes a tenth of a second to
+# seconds, and only the command that uses it should pay for it (Gymnasium itself is imported by
+# `import kpbench`, which registers the ids with it).
+HEAVY = ("dm_control", "mujoco", "scipy", "torch", "onnxruntime", "onnx", "h5py", "matplotlib", "cv2")
+HEAVY += ("safetensors", "tensordict", "rsl_rl", "ray", "minari", "tensorboard", "PIL")
+
+_IMPORTED_BY = """
+import importlib.util, json, sys
+from kpbench import cli
+for argv in json.loads(sys.argv[1]):
+    try:
+        cli.main(argv)
+    except SystemExit:
+        pass
+# A module that kpbench.lazy made is in sys.modules from the start, but loaded only once used.
+loaded = [m for m, module in sys.modules.items() if type(module) is not importlib.util._LazyModule]
+print(json.dumps(sorted(m for m in loaded if m.split(".")[0] in {HEAVY})))
+""".replace("{HEAVY}", repr(set(HEAVY)))
+
+
+def _heavy_imports(*argvs: list[str], env: dict | None = None) -> list[str]:
+    """The heavy modules that running ``argvs`` one after the other imports in a fresh interpreter."""
+    command = [sys.executable, "-c", _IMPORTED_BY, json.dumps(argvs)]
+    result = subprocess.run(command, capture_output=True, text=True, timeout=300, env=env, check=True)
+    return json.loads(result.stdout.splitlines()[-1])
+
+
+def test_help_and_version_import_nothing_heavy():
+    assert _heavy_imports(["--version"], ["--help"], *([*c, "--help"] for c in COMMANDS)) == []
+
+
+def test_list_and_info_build_no_env_once_the_model_sizes_are_cached(tmp_path):
+    env = {**os.environ, "KPBENCH_HOME": str(tmp_path)}
+    assert "mujoco" in _heavy_imports(["list"], env=env)  # the first list compiles the models, once
+    assert (tmp_path / "model-sizes.json").exists()
+    assert _heavy_imports(["list"], ["info", "walker-learned-kp"], ["info", "cheetah-pixels-textured"], env=env) == []
+
+
+def test_info_states_the_spaces_the_env_has(capsys):
+    assert cli.main(["info", "cheetah-true-kp"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    env = kpbench.make("cheetah-true-kp")
+    try:
+        assert info["observation_space"] == str(env.observation_space)
+        assert info["action_space"] == str(env.action_space)
+        assert info["keypoints"] == list(env.robot.keypoint_names)
+        assert info["joint_positions"] == list(env.robot.joint_names)
+    finally:
+        env.close()
+
+
+def test_a_stale_or_corrupt_model_sizes_cache_is_recompiled(tmp_path, monkeypatch):
+    from kpbench import robot
+
+    monkeypatch.setenv("KPBENCH_HOME", str(tmp_path))
+    (tmp_path / "model-sizes.json").write_text("{not json")
+    robot._model_dims.cache_clear()
+    try:
+        assert robot._model_dims("walker") == (9, 6)
+        cached = json.loads((tmp_path / "model-sizes.json").read_text())
+        assert list(cached.values()) == [[9, 6]]  # the key names the module's source and the versions
+        (key,) = cached
+        (tmp_path / "model-sizes.json").write_text(json.dumps({key: "garbage"}))
+        robot._model_dims.cache_clear()
+        assert robot._model_dims("walker") == (9, 6)
+    finally:
+        robot._model_dims.cache_clear()
+
+
+@pytest.mark.parametrize(
+    "argv", [["train-bench"], ["data", "bench"], ["detector", "bench"], ["bench", "--seconds", "0.1"]]
+)
+def test_the_never_released_spellings_are_gone(argv, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        cli.main(argv)
+    assert exit_info.value.code == 2 and "deprecated" not in capsys.readouterr().err
+
+
+def test_bench_cli_measures_a_child_and_tabulates_against_the_targets(tmp_path):
+    cpu, wall = bench.child_seconds(["-c", "sum(range(10**6))"])
+    assert 0 < cpu and 0 < wall
+    with pytest.raises(RuntimeError, match="exited 3"):
+        bench.child_seconds(["-c", "raise SystemExit(3)"])
+    rows = [bench.CliRow("python -c pass", None, 0.02, 0.03, 0.05), bench.CliRow("kpbench list", 1.0, 1.5, 1.6, 2.0)]
+    table = bench.cli_table(rows)
+    assert "OVER" in table.splitlines()[-1] and "ok" not in table
+    bench.write_cli_json(rows, str(tmp_path / "cli.json"), repeats=3, steal=0.0)
+    report = json.loads((tmp_path / "cli.json").read_text())
+    assert report["repeats"] == 3 and report["rows"][1]["cpu_s"] == 1.5
+
+
+def test_bench_cli_times_every_command_s_help():
+    labels = [label for label, _, _ in bench.cli_lines()]
+    assert {f"kpbench {' '.join(c)} --help" for c in COMMANDS} <= set(labels)
+    assert {"kpbench --version", "kpbench list", "kpbench info walker-learned-kp", "python -c pass"} <= set(labels)
 
 
 @pytest.mark.parametrize("command", [[], *COMMANDS], ids=lambda c: " ".join(c) or "kpbench")
@@ -146,18 +245,6 @@ def _fake_env_bench(monkeypatch):
     rows = [bench.Row("cheetah", bench.RAW, "single", 1000.0, 1.0, 2.0)]
     monkeypatch.setattr(bench, "run", lambda *args, **kwargs: rows)
     return rows
-
-
-def test_bench_without_a_benchmark_is_the_env_benchmark_with_a_deprecation_notice(monkeypatch, tmp_path, capsys):
-    _fake_env_bench(monkeypatch)
-    out = tmp_path / "bench.json"
-    assert cli.main(["bench", "--seconds", "0.1", "--domains", "cheetah", "--json", str(out)]) == 0
-    captured = capsys.readouterr()
-    assert captured.err == "kpbench: `kpbench bench [OPTIONS]` is deprecated and goes in the next version; " + (
-        "use `kpbench bench env [OPTIONS]`\n"
-    )
-    assert "dm_control" in captured.out and "CPU time stolen" in captured.out and f"wrote {out}" in captured.out
-    assert json.loads(out.read_text())["seconds_per_config"] == 0.1
 
 
 def test_bench_env_prints_no_notice(monkeypatch, capsys):

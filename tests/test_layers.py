@@ -9,7 +9,7 @@ import kpbench.tasks
 
 # unit -> floor. A unit is a top-level module of kpbench or one of its packages.
 FLOORS = {
-    **dict.fromkeys(("errors", "version", "spec", "domain", "camera"), 0),
+    **dict.fromkeys(("errors", "version", "spec", "domain", "camera", "lazy"), 0),
     **dict.fromkeys(("fileio", "software", "actions", "glbackend", "tasks"), 1),
     **dict.fromkeys(("timing", "media", "rendering", "options", "clitools"), 2),
     **dict.fromkeys(("backgrounds", "robot"), 3),

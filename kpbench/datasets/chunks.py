@@ -13,11 +13,13 @@ import zlib
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-import h5py
 import numpy as np
 
 from kpbench.datasets import schema
 from kpbench.datasets.schema import DatasetError
+from kpbench.lazy import lazy_module
+
+h5py = lazy_module("h5py")  # executed on first use: importing this module stays cheap
 
 RUN_CHUNKS = 256  # chunks per read when checking
 RUN_BYTES = 8 << 20  # and at most this many bytes per read

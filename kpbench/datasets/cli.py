@@ -177,8 +177,6 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--url", action="append", default=[], help="without --out: a URL of the file (repeatable)")
     p.set_defaults(run=_publish)
 
-    BENCHMARK.add_old_spelling(sub, "bench", "kpbench data bench")
-
 
 def _add_bench_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--frames", type=int, default=10000, help="frames of the benchmark file (default 10000)")

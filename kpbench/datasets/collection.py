@@ -17,7 +17,6 @@ import time
 import zlib
 from pathlib import Path
 
-import h5py
 import numpy as np
 from tqdm import tqdm
 
@@ -26,7 +25,10 @@ from kpbench.datasets import chunks, schema, sources
 from kpbench.env import make
 from kpbench.errors import InvalidArgumentError
 from kpbench.fileio import atomic_path, process_alive, remove_stale_temporaries
+from kpbench.lazy import lazy_module
 from kpbench.version import __version__
+
+h5py = lazy_module("h5py")  # executed on first use: importing this module stays cheap
 
 TEST_FRACTION = 0.1
 LOG = logging.getLogger(__name__)

@@ -22,10 +22,12 @@ from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
-import h5py
 import numpy as np
 
 from kpbench.errors import KpbenchError
+from kpbench.lazy import lazy_module
+
+h5py = lazy_module("h5py")  # executed on first use: importing this module stays cheap
 
 SCHEMA_VERSION = 1
 SPLITS = {"train": 0, "test": 1}

@@ -118,8 +118,6 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(run=_video)
 
-    BENCHMARK.add_old_spelling(sub, "bench", "kpbench detector bench")
-
 
 def _add_bench_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--domains", nargs="+", default=list(DOMAINS), choices=list(DOMAINS))

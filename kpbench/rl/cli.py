@@ -164,8 +164,6 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default="baselines")
     p.set_defaults(run=_baselines_report)
 
-    BENCHMARK.add_old_spelling(commands, "train-bench", "kpbench train-bench")
-
 
 def _add_bench_options(p: argparse.ArgumentParser) -> None:
     from kpbench.rl.bench import LOADS

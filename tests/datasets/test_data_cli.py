@@ -78,15 +78,14 @@ def test_loading_a_dataset_not_in_the_cache_names_the_command_that_gets_it(monke
         datasets.load("walker-black-10k-v0")
 
 
-@pytest.mark.parametrize("spelling", [["bench", "data"], ["data", "bench"]])
-def test_bench_data_and_its_old_spelling(spelling, monkeypatch, tmp_path, capsys):
+def test_bench_data(monkeypatch, tmp_path, capsys):
     from kpbench.datasets import bench
 
     monkeypatch.setattr(
         bench, "run", lambda frames: [("collection (2 shards, 2 processes)", float(frames), "frames/s")]
     )
     out = tmp_path / "bench.json"
-    assert cli.main([*spelling, "--frames", "123", "--json", str(out)]) == 0
+    assert cli.main(["bench", "data", "--frames", "123", "--json", str(out)]) == 0
     captured = capsys.readouterr()
     assert captured.out.splitlines() == [
         f"{'measure':52} {'value':>10}  unit",
@@ -96,5 +95,4 @@ def test_bench_data_and_its_old_spelling(spelling, monkeypatch, tmp_path, capsys
     assert json.loads(out.read_text()) == [
         {"measure": "collection (2 shards, 2 processes)", "value": 123.0, "unit": "frames/s"}
     ]
-    notice = "kpbench: `kpbench data bench` is deprecated and goes in the next version; use `kpbench bench data`\n"
-    assert captured.err == (notice if spelling == ["data", "bench"] else "")
+    assert captured.err == ""

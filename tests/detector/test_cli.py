@@ -1,7 +1,6 @@
 import json
 
 import cv2
-import pytest
 import torch
 
 from kpbench.cli import main
@@ -67,18 +66,12 @@ def test_video_writes_every_frame_of_the_episode(tmp_path, capsys):
     assert int(cv2.VideoCapture(str(out)).get(cv2.CAP_PROP_FRAME_COUNT)) == 5
 
 
-@pytest.mark.parametrize("spelling", [["bench", "detector"], ["detector", "bench"]])
-def test_bench_detector_and_its_old_spelling(spelling, monkeypatch, tmp_path, capsys):
+def test_bench_detector(monkeypatch, tmp_path, capsys):
     rows = [bench.Row("inference", "lean, batch 1", 1000.0, "frames/s")]
     monkeypatch.setattr(bench, "run", lambda domains, seconds, envs: rows)
     out = tmp_path / "bench.json"
-    assert main([*spelling, "--seconds", "0.1", "--json", str(out)]) == 0
+    assert main(["bench", "detector", "--seconds", "0.1", "--json", str(out)]) == 0
     captured = capsys.readouterr()
     assert "lean, batch 1" in captured.out and f"wrote {out}" in captured.out
     assert json.loads(out.read_text())["rows"][0]["value"] == 1000.0
-    deprecated = spelling == ["detector", "bench"]
-    assert captured.err == (
-        "kpbench: `kpbench detector bench` is deprecated and goes in the next version; use `kpbench bench detector`\n"
-        if deprecated
-        else ""
-    )
+    assert captured.err == ""
