@@ -19,14 +19,54 @@ def test_stratified_bootstrap_interval_equals_a_direct_loop():
     scores = [np.array([10.0, 20, 35]), np.array([60.0, 65, 90, 95])]
     point, low, high = metrics.bootstrap_interval(metrics.iqm, scores, reps=500, seed=3)
     rng = np.random.default_rng(3)
+    # Each task's runs resampled on their own (the stratified bootstrap): one draw of all 500
+    # replicates per task, replicate r being row r of every task's draw.
+    drawn = [task[rng.integers(len(task), size=(500, len(task)))] for task in scores]
     replicates = []
-    for _ in range(500):  # each task's runs resampled on their own: the stratified bootstrap
-        resampled = [task[rng.integers(len(task), size=len(task))] for task in scores]
-        pooled = np.sort(np.concatenate(resampled))
+    for r in range(500):
+        pooled = np.sort(np.concatenate([task[r] for task in drawn]))
         replicates.append(pooled[1:6].mean())  # 7 runs: int(1.75) = 1 trimmed at each end
     assert point == pytest.approx(metrics.iqm(scores))
     assert (low, high) == pytest.approx(tuple(np.percentile(replicates, [2.5, 97.5])))
     assert low <= point <= high
+
+
+def test_every_metric_on_all_replicates_at_once_equals_it_on_each_one():
+    rng = np.random.default_rng(5)
+    scores, other = [rng.uniform(0, 110, 3), rng.uniform(0, 110, 5)], [rng.uniform(0, 110, 4), rng.uniform(0, 110, 2)]
+    replicates = metrics.resample(scores, 50, rng)
+    others = metrics.resample(other, 50, rng)
+    assert [r.shape for r in replicates] == [(50, 3), (50, 5)]
+    for name, fn in metrics.METRICS.items():
+        batched = fn(replicates)
+        one_by_one = [fn([task[r] for task in replicates]) for r in range(50)]
+        assert batched.shape == (50,) and np.allclose(batched, one_by_one, rtol=0, atol=1e-12), name
+    batched = metrics.probability_of_improvement(replicates, others)
+    one_by_one = [
+        metrics.probability_of_improvement([t[r] for t in replicates], [t[r] for t in others]) for r in range(50)
+    ]
+    assert np.allclose(batched, one_by_one, rtol=0, atol=1e-12)
+
+
+def test_aggregate_resamples_once_for_every_metric():
+    scores = [np.array([10.0, 50, 90]), np.array([20.0, 30, 40, 45])]
+    together = metrics.aggregate(scores, reps=300, seed=7)
+    for name, fn in metrics.METRICS.items():  # the same replicates as each metric's own interval
+        assert together[name] == metrics.bootstrap_interval(fn, scores, reps=300, seed=7), name
+
+
+def test_the_replicates_are_drawn_once_per_task_not_once_per_replicate():
+    class Counting:  # a Generator whose draws are counted
+        def __init__(self) -> None:
+            self.rng, self.sizes = np.random.default_rng(0), []
+
+        def integers(self, high, size):
+            self.sizes.append(size)
+            return self.rng.integers(high, size=size)
+
+    rng = Counting()
+    metrics.resample([np.ones(3), np.ones(4)], metrics.BOOTSTRAP_REPS, rng)
+    assert rng.sizes == [(metrics.BOOTSTRAP_REPS, 3), (metrics.BOOTSTRAP_REPS, 4)]
 
 
 def test_probability_of_improvement_counts_pairs_and_ties():
