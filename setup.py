@@ -15,6 +15,9 @@ setup(
     "for RL on dm_control's cheetah and walker.",
     long_description=(HERE / "README.md").read_text(encoding="utf-8"),
     long_description_content_type="text/markdown",
+    # Apache-2.0, as dm_control and MuJoCo: the code, the shipped detector weights and the dataset cards.
+    license="Apache-2.0",
+    license_files=["LICENSE"],
     python_requires=">=3.10",
     # The repository keeps task definitions at top level (tasks/, like dm_control/suite); they are
     # installed as kpbench.tasks so that a generic top-level name never lands in site-packages.
@@ -38,11 +41,16 @@ setup(
     },
     # Every range stops at the next release that may break kpbench: the next major, or the next
     # minor where a project breaks minors (MuJoCo changes dynamics in minors, rsl-rl its API).
-    # requirements-lock.txt pins the exact versions tested; scripts/setup.sh installs those.
+    # Every floor is a release kpbench works with: MuJoCo 4.0.1 and dm_control 1.0.52 are the
+    # oldest whose physics give the states tests/tasks/test_dynamics.py pins (MuJoCo 3.2.1 with
+    # dm_control 1.0.22 moves the walker's state by 0.13 in 200 steps; before 3.2.1 MuJoCo has no
+    # tex_data, which the textured backgrounds write); Gymnasium 1.1 added the AutoresetMode the
+    # vector env declares. requirements-lock.txt pins the exact versions tested; scripts/setup.sh
+    # installs those.
     install_requires=[
-        "dm-control>=1.0.20,<1.1",
-        "mujoco>=3.1,<4.1",
-        "gymnasium>=1.0,<2",
+        "dm-control>=1.0.52,<1.1",
+        "mujoco>=4.0.1,<4.1",
+        "gymnasium>=1.1,<2",
         "numpy>=1.24,<3",
         "h5py>=3.8,<4",
         "opencv-python-headless>=4.8,<6",
@@ -77,8 +85,15 @@ setup(
         "minari": ["minari[hdf5]>=0.5.4,<0.6"],
     },
     entry_points={"console_scripts": ["kpbench=kpbench.cli:main"]},
+    keywords=["reinforcement learning", "benchmark", "keypoints", "dm_control", "mujoco", "gymnasium"],
     classifiers=[
+        "Development Status :: 4 - Beta",
+        "Intended Audience :: Science/Research",
+        "Operating System :: POSIX :: Linux",
         "Programming Language :: Python :: 3",
+        "Programming Language :: Python :: 3 :: Only",
+        "Programming Language :: Python :: 3.10",
+        "Programming Language :: Python :: 3.11",
         "Topic :: Scientific/Engineering :: Artificial Intelligence",
     ],
 )

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import dataclasses
 import numbers
-import warnings
 from collections.abc import Mapping
 from typing import Any
 
@@ -22,7 +21,7 @@ from kpbench.robot import Robot, model_xml, quiet_model_warnings
 from kpbench.spec import TaskSpec
 from kpbench.tasks import DOMAINS
 
-ENV_KWARGS = ("render_mode", "weights", "include_confidence", "detector")  # detector: weights' old name
+ENV_KWARGS = ("render_mode", "weights", "include_confidence")
 RESET_OPTIONS = ("texture",)
 
 
@@ -35,8 +34,7 @@ class KeypointEnv(gym.Env):
     together restore the frame with ``restore``.
 
     ``weights``: for learned-kp tasks, a trained detector's folder to use instead of the shipped
-    weights; ``task_spec.weights_sha256`` then holds its sha256, so results name what they used
-    (``detector=`` is its deprecated name).
+    weights; ``task_spec.weights_sha256`` then holds its sha256, so results name what they used.
     ``include_confidence``: for learned-kp tasks, append the K keypoint confidences in [0, 1].
     """
 
@@ -48,12 +46,10 @@ class KeypointEnv(gym.Env):
         render_mode: str | None = "rgb_array",
         weights: str | None = None,
         include_confidence: bool = False,
-        detector: str | None = None,
         **unknown: Any,
     ) -> None:
         _refuse_unknown(task_id.id if isinstance(task_id, TaskSpec) else task_id, unknown)  # gymnasium.make
         self.task_spec = task_id if isinstance(task_id, TaskSpec) else registry.spec(task_id)
-        weights = _weights_argument(weights, detector)
         if not isinstance(include_confidence, (bool, np.bool_)):  # "no" or 0.5 would count as true
             raise InvalidArgumentError(f"include_confidence must be True or False, got {include_confidence!r}")
         provider = PROVIDERS[self.task_spec.observation]
@@ -225,15 +221,6 @@ def make(task_id: str, **kwargs: Any) -> KeypointEnv:
     ``kwargs`` as ``KeypointEnv`` takes them."""
     _refuse_unknown(task_id, kwargs.keys() - set(ENV_KWARGS))  # before the id is looked up
     return KeypointEnv(registry.spec(task_id), **kwargs)
-
-
-def _weights_argument(weights: str | None, detector: str | None) -> str | None:
-    if detector is None:
-        return weights
-    if weights is not None:
-        raise UnknownArgumentError("pass weights= only: detector= is its old name")
-    warnings.warn("kpbench.make(..., detector=) is deprecated: pass weights=", DeprecationWarning, stacklevel=4)
-    return detector
 
 
 def _refuse_unknown(task_id: str, unknown) -> None:

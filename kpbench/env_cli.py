@@ -144,6 +144,8 @@ def _bench_cli(args: argparse.Namespace) -> None:
         f"\nCPU s: user + system of the child, best of {args.repeats} (median beside it); "
         f"{os.cpu_count()} CPUs, {steal:.1%} of CPU time stolen by the hypervisor during the run"
     )
+    if os.environ.get("PYTHONDONTWRITEBYTECODE"):
+        table += "\nPYTHONDONTWRITEBYTECODE is set: every run compiled kpbench's modules again (an install does not)"
     clitools.print_table(table, args.json, lambda path: bench.write_cli_json(rows, path, args.repeats, steal))
 
 

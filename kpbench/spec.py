@@ -59,11 +59,6 @@ class TaskSpec:
         """The id under which ``gymnasium.make`` knows this task: ``kpbench/<id>``."""
         return f"{GYM_NAMESPACE}/{self.id}"
 
-    @property
-    def detector(self) -> str | None:
-        """Deprecated name of ``weights_sha256``."""
-        return self.weights_sha256
-
     def describe(self) -> dict[str, Any]:
         """The spec as plain data, for ``kpbench info`` and for results files."""
         return {"id": self.id, **dataclasses.asdict(self)}

@@ -112,6 +112,7 @@ def write_card(name: str) -> None:
     card["quality"] = report.pop("test")
     card["quality_by_split"] = report
     card["software"] = software.versions()  # what the quality above was computed with
+    card["license"] = "Apache-2.0"  # the shipped weights are released under kpbench's license (LICENSE)
     write_json_atomic(folder / weights.CONFIG, card)
     print(f"{name}:\n{evaluate.table({'test': card['quality'], **report}, names)}")
 

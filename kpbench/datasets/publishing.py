@@ -59,7 +59,7 @@ def card(path: str | os.PathLike, entry: dict[str, Any]) -> str:
     front = [
         "---",
         f"pretty_name: {entry['name']}",
-        "license: other  # kpbench has not chosen a license yet",
+        "license: apache-2.0",  # as kpbench itself (LICENSE), and dm_control and MuJoCo
         "task_categories:\n- reinforcement-learning\n- robotics",
         "tags:\n- kpbench\n- dm_control\n- mujoco\n- keypoints\n- offline-rl",
         f"size_categories:\n- {_size_category(steps)}",

@@ -109,13 +109,10 @@ def test_own_weights_change_the_spec_and_the_observation(make_env, own_detector)
     assert not np.allclose(a[:20], b[:20]) and np.allclose(a[20:], b[20:])
 
 
-def test_the_old_detector_argument_still_works_with_a_deprecation_warning(make_env, own_detector):
-    with pytest.warns(DeprecationWarning, match="pass weights="):
-        env = make_env("cheetah-learned-kp", detector=str(own_detector))
-    assert env.task_spec.weights_sha256 == weights.weights_sha256(own_detector)
-    assert env.task_spec.detector == env.task_spec.weights_sha256  # the spec's old attribute name
-    with pytest.raises(kpbench.errors.UnknownArgumentError, match="pass weights= only"):
-        kpbench.make("cheetah-learned-kp", detector=str(own_detector), weights=str(own_detector))
+def test_the_never_released_detector_argument_is_refused_by_name(own_detector):
+    with pytest.raises(kpbench.errors.UnknownArgumentError, match=r"unknown keyword argument\(s\) \['detector'\]"):
+        kpbench.make("cheetah-learned-kp", detector=str(own_detector))
+    assert not hasattr(kpbench.spec("cheetah-learned-kp"), "detector")  # the spec's never-released name
 
 
 def test_weights_for_a_task_without_a_detector_are_refused(own_detector):
