@@ -91,7 +91,10 @@ def _sizes_cache() -> Path:
 def _sizes_key(domain: Domain) -> str:
     """What decides a domain's nv and nu: its module's source (which edits the XML), and the
     dm_control (which ships the XML) and MuJoCo (which compiles it) installed."""
-    source = Path(inspect.getsourcefile(domain.model_and_assets)).read_bytes()
+    try:
+        source = Path(inspect.getsourcefile(domain.model_and_assets)).read_bytes()
+    except (TypeError, OSError):  # no source file (a built-in, a frozen app): key on the code's name
+        source = f"{domain.model_and_assets.__module__}.{domain.model_and_assets.__qualname__}".encode()
     installed = []
     for distribution in ("mujoco", "dm-control"):
         try:
@@ -127,7 +130,8 @@ def _model_dims(domain_name: str) -> tuple[int, int]:
 
 
 def model_sizes(task: TaskSpec) -> Sizes:
-    """The sizes of ``task``'s model and frames, from a compiled model alone (no physics, no GL)."""
+    """The sizes of ``task``'s model and frames, from a compiled model alone (no physics, no GL;
+    its nv and nu cached across processes, ``_model_dims``)."""
     domain = DOMAINS[task.domain]
     nv, nu = _model_dims(task.domain)
     return Sizes(len(domain.joint_positions), nv, len(domain.keypoints), nu, task.render.frame_shape)
