@@ -24,7 +24,8 @@ BENCH_DESCRIPTION = (
 
 def build_parser() -> argparse.ArgumentParser:
     """The parser of every ``kpbench`` command; each sets ``run``, the function that runs it."""
-    # Imported here, so that importing this module stays cheap: kpbench.rl imports torch and rsl_rl.
+    # Imported here, so that importing this module stays cheap. The command modules import only what
+    # declaring their options needs (tests/test_cli.py checks --help imports nothing heavy).
     from kpbench import env_cli
     from kpbench.datasets import cli as datasets_cli
     from kpbench.detector import cli as detector_cli

@@ -1,4 +1,3 @@
-import argparse
 import contextlib
 import json
 import os
@@ -11,20 +10,10 @@ from pathlib import Path
 import pytest
 
 import kpbench
-from kpbench import bench, cli, env_cli, loops
+from kpbench import bench, cli, clitools, env_cli, loops
 from kpbench.errors import KpbenchError
 
-
-def _commands(parser: argparse.ArgumentParser, prefix: tuple[str, ...] = ()):
-    """Every (sub)command the parser has, so that a new one cannot miss its --help test."""
-    for action in parser._actions:
-        if isinstance(action, argparse._SubParsersAction):
-            for name, sub in action.choices.items():
-                yield [*prefix, name]
-                yield from _commands(sub, (*prefix, name))
-
-
-COMMANDS = list(_commands(cli.build_parser()))
+COMMANDS = clitools.command_paths(cli.build_parser())  # every (sub)command: none can miss its --help test
 
 
 def kpbench_cli(*args: str) -> subprocess.CompletedProcess:
