@@ -1,5 +1,6 @@
 """kpbench: joints vs. true keypoints vs. learned keypoints, on dm_control's cheetah and walker."""
 
+import json
 import re
 from pathlib import Path
 
@@ -7,6 +8,17 @@ from setuptools import setup
 
 HERE = Path(__file__).parent
 VERSION = re.search(r'__version__ = "([^"]+)"', (HERE / "kpbench" / "version.py").read_text()).group(1)
+
+
+def catalogue_policies() -> list[str]:
+    """The policies the standard datasets are collected with (the catalogue's policy sources),
+    relative to baselines/: they ship, so that `kpbench data get NAME --generate` works anywhere;
+    the rest of baselines/policies stays in the repository."""
+    catalogue = json.loads((HERE / "kpbench" / "datasets" / "catalogue.json").read_text())
+    sources = {s for entry in catalogue["datasets"] for s in entry["collect"]["sources"] if s.startswith("policy:")}
+    paths = {s.removeprefix("policy:").split("@")[0] for s in sources}
+    return sorted(path.removeprefix("baselines/") for path in paths)
+
 
 setup(
     name="kpbench",
@@ -30,11 +42,14 @@ setup(
     ],
     package_dir={"kpbench": "kpbench", "kpbench.tasks": "tasks", "kpbench.baselines": "baselines"},
     # The shipped learned-kp detectors: weights (safetensors) and their model cards.
-    # The reference PPO configs (baselines/*.toml) travel with the package; results and policies do not.
+    # The reference PPO configs (baselines/*.toml) and the policies the standard datasets are
+    # collected with travel with the package; results and the other policies do not. The
+    # reference submissions' measurements travel as kpbench/scoring/reference_board.json.
     package_data={
         "kpbench.datasets": ["catalogue.json"],
         "kpbench.observations": ["shipped/manifest.json", "shipped/*/detector.*"],
-        "kpbench.baselines": ["*.toml"],
+        "kpbench.baselines": ["*.toml", *catalogue_policies()],
+        "kpbench.scoring": ["reference_board.json"],
     },
     # Every range stops at the next release that may break kpbench: the next major, or the next
     # minor where a project breaks minors (MuJoCo changes dynamics in minors, rsl-rl its API).

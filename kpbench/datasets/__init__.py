@@ -138,8 +138,13 @@ def _get(name: str, entry: catalogue.Entry, final: Path, generate: bool, progres
                 f"(runs `{entry.collect_command}`)"
             ) from None
         LOG.warning("%s%s; generating it locally", error, hint)
-        entry.check_policies()
-        path = collect(entry.plan, final, progress=progress, expected_state_sha256=entry.state_sha256)
+        path = collect(
+            entry.plan,
+            final,
+            progress=progress,
+            expected_state_sha256=entry.state_sha256,
+            policy_files=entry.policy_files(),
+        )
     catalogue.mark_verified(path, entry)
     return path
 

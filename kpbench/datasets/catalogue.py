@@ -14,6 +14,7 @@ import os
 import re
 from pathlib import Path
 
+from kpbench.datasets import sources
 from kpbench.datasets.collection import Plan
 from kpbench.datasets.schema import DatasetError
 from kpbench.fileio import file_sha256, write_json_atomic
@@ -48,15 +49,35 @@ class Entry:
     policies: tuple[tuple[str, str], ...] = ()  # (policy path, sha256) of each policy source
     mean_return: float | None = None  # over the episodes of its random and policy sources
 
-    def check_policies(self) -> None:
-        """Raises ``DatasetError`` where a policy source is not the file the dataset was made with:
-        a local collection with another policy would make another dataset."""
+    def policy_files(self) -> dict[str, Path]:
+        """Policy path -> the file a local collection reads it from: the policy shipped with
+        kpbench that has the sha256 this entry records (whatever the working folder), else the
+        path itself where it holds that policy. Raises ``DatasetError`` where it holds another
+        (a collection with another policy would make another dataset) or neither is at hand.
+        Policy sources the entry records no sha256 for are read from their path."""
+        found = {}
         for path, sha256 in self.policies:
-            if Path(path).is_file() and file_sha256(path) != sha256:
+            shipped = sources.shipped_policy(sha256)
+            if shipped is not None:
+                found[path] = shipped
+            elif not Path(path).is_file():
+                raise DatasetError(
+                    f"{self.name}: policy {path} (sha256 {sha256[:12]}…) is not shipped with this kpbench "
+                    "and not at hand; collect from a clone of the repository that made this catalogue"
+                )
+            elif (actual := file_sha256(path)) != sha256:
                 raise DatasetError(
                     f"{self.name}: policy {path} is not the one it was collected with (sha256 "
-                    f"{file_sha256(path)[:12]}… vs {sha256[:12]}…); restore it from the repository"
+                    f"{actual[:12]}… vs {sha256[:12]}…); restore it from the repository"
                 )
+            else:
+                found[path] = Path(path)
+        return found
+
+    def check_policies(self) -> None:
+        """Raises ``DatasetError`` where a policy source cannot be had as the file the dataset was
+        made with (``policy_files``); returns nothing."""
+        self.policy_files()
 
     @property
     def collect_command(self) -> str:

@@ -15,6 +15,7 @@ import select
 import threading
 import time
 import zlib
+from collections.abc import Mapping
 from pathlib import Path
 
 import h5py
@@ -131,7 +132,9 @@ def _row(frame: sources.Frame, robot, episode: int, step: int, source_index: int
     }
 
 
-def _collect_shard(plan: Plan, shard: int, jobs: list[tuple[int, int]], path: str) -> str:
+def _collect_shard(
+    plan: Plan, shard: int, jobs: list[tuple[int, int]], path: str, policy_files: Mapping[str, str] | None = None
+) -> str:
     env = make(plan.task_id)
     total = sum(n for _, n in jobs)
     file = schema.create(path, total, _dims(env, plan.task_id))
@@ -142,7 +145,7 @@ def _collect_shard(plan: Plan, shard: int, jobs: list[tuple[int, int]], path: st
     origin = (0,) * len(frames_field.shape)
     with file:
         for source_index, count in jobs:
-            source = sources.parse(plan.sources[source_index], plan.noise)
+            source = sources.parse(plan.sources[source_index], plan.noise, policy_files)
             rng = np.random.default_rng([plan.seed, shard, source_index])
             lengths = [plan.episode_steps] * (count // plan.episode_steps)
             lengths += [count % plan.episode_steps] if count % plan.episode_steps else []
@@ -267,13 +270,17 @@ def collect(
     processes: int | None = None,
     progress: bool = True,
     expected_state_sha256: str | None = None,
+    policy_files: Mapping[str, str | os.PathLike] | None = None,
 ) -> Path:
     """Collects ``plan`` into ``out``; returns the path. Uses up to one process per core. The
     file appears at ``out`` only once it passed its checks (and matched
-    ``expected_state_sha256``, if given)."""
+    ``expected_state_sha256``, if given). ``policy_files``: policy path as the plan names it ->
+    the file to read it from (``catalogue.Entry.policy_files``: the shipped policies); the plan,
+    and so the file, still names the policy by its own path."""
     out = Path(out)
+    policy_files = {name: str(Path(file).resolve()) for name, file in (policy_files or {}).items()}
     for spec in plan.sources:
-        sources.parse(spec, plan.noise).check()
+        sources.parse(spec, plan.noise, policy_files).check()
     clean_folder(out)
     jobs = plan.shard_jobs()
     processes = max(1, min(len(jobs), processes or os.cpu_count() or 1))
@@ -290,7 +297,7 @@ def collect(
             with room_checked(out, needed=lambda: _space_needed(plan, shard_paths, counter.value)):
                 with context.Pool(processes, initializer=_init_worker, initargs=(counter, os.getpid())) as pool:
                     pending = [
-                        pool.apply_async(_collect_shard, (plan, i, job, p))
+                        pool.apply_async(_collect_shard, (plan, i, job, p, policy_files))
                         for i, (job, p) in enumerate(zip(jobs, shard_paths))
                     ]
                     while not all(r.ready() for r in pending):

@@ -1,12 +1,20 @@
 """Where the frames of a dataset come from: ``random`` actions, ``held`` random actions (each kept
 for 5 to 20 steps: the falls and unusual poses that neither fresh random actions nor a policy
 reach), random ``pose``s (``pose:full-pitch``: upside down too), or a ``policy:PATH`` (an ONNX
-policy, with action noise). Each source yields episodes of frames."""
+policy, with action noise). Each source yields episodes of frames.
+
+The policies the standard datasets are collected with ship with kpbench (``shipped_policy``): the
+catalogue names them by their repository path (``baselines/policies/NAME.onnx``, recorded in each
+file's attributes, so it stays) and by their sha256, and a collection anywhere opens the shipped
+file with that sha256."""
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Iterator
+import functools
+import hashlib
+import os
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 
 import numpy as np
@@ -113,13 +121,34 @@ class RandomPoses(Source):
             yield episode
 
 
+def shipped_policies() -> Path:
+    """The folder of the policies shipped with kpbench: the repository's ``baselines/policies``,
+    installed as ``kpbench.baselines``' ``policies/`` with only the files the catalogue collects
+    with (setup.py)."""
+    from importlib.resources import files
+
+    return Path(str(files("kpbench.baselines"))) / "policies"
+
+
+@functools.cache
+def _shipped_by_sha256(folder: Path) -> dict[str, Path]:
+    return {hashlib.sha256(path.read_bytes()).hexdigest(): path for path in sorted(folder.glob("*.onnx"))}
+
+
+def shipped_policy(sha256: str) -> Path | None:
+    """The shipped policy file whose bytes have ``sha256``, or None where kpbench ships none."""
+    return _shipped_by_sha256(shipped_policies()).get(sha256)
+
+
 class Policy(Source):
     """An exported ONNX policy (observation -> action, as the baselines export them) acting on
-    the task's own observation, with Gaussian action noise of std ``noise``."""
+    the task's own observation, with Gaussian action noise of std ``noise``. ``file``: where the
+    policy named ``path`` is read from, where that is elsewhere (a shipped policy)."""
 
-    def __init__(self, path: str, noise: float = 0.3) -> None:
+    def __init__(self, path: str, noise: float = 0.3, file: str | os.PathLike | None = None) -> None:
         self.name = f"policy:{path}"
         self.path, self.noise = Path(path), noise
+        self.file = Path(file) if file is not None else self.path
         if self.path.suffix != ".onnx":
             raise InvalidArgumentError(
                 f"policy {path}: only exported .onnx policies can be collected with, not checkpoints"
@@ -129,10 +158,10 @@ class Policy(Source):
     def check(self) -> None:
         # Checked when a collection starts, not when a plan is read: the catalogue's policy paths
         # are relative to the repository, and reading the catalogue elsewhere must still work.
-        if not self.path.is_file():
+        if not self.file.is_file():
             raise InvalidArgumentError(
-                f"policy {self.path}: no such file (the standard datasets' policies are the repository's "
-                "baselines/policies: collect from the repository's folder)"
+                f"policy {self.file}: no such file (a standard dataset's policies ship with kpbench: "
+                "`kpbench data get NAME --generate` collects it anywhere)"
             )
 
     def _act(self, observation: np.ndarray) -> np.ndarray:
@@ -141,7 +170,7 @@ class Policy(Source):
                 import onnxruntime
             except ImportError:
                 raise InvalidArgumentError("policy sources need onnxruntime: pip install onnxruntime") from None
-            self._session = onnxruntime.InferenceSession(str(self.path), providers=["CPUExecutionProvider"])
+            self._session = onnxruntime.InferenceSession(str(self.file), providers=["CPUExecutionProvider"])
             self._input = self._session.get_inputs()[0].name
         batch = np.asarray(observation, dtype=np.float32)[None]
         return np.asarray(self._session.run(None, {self._input: batch})[0][0], dtype=np.float64)
@@ -169,9 +198,11 @@ def _rollout(env, info, steps, act, observation=None) -> Iterator[Frame]:
                 raise RuntimeError(f"{env.task_spec.id}: episode ended inside a dataset episode")
 
 
-def parse(spec: str, noise: float = 0.3) -> Source:
+def parse(spec: str, noise: float = 0.3, files: Mapping[str, str | os.PathLike] | None = None) -> Source:
     """``random``, ``held``, ``pose``, ``pose:full-pitch``, ``policy:PATH`` (action noise ``noise``) or
-    ``policy:PATH@NOISE`` (its own noise: 0 is the deterministic policy, as evaluated)."""
+    ``policy:PATH@NOISE`` (its own noise: 0 is the deterministic policy, as evaluated). ``files``:
+    PATH -> the file to read that policy from (``catalogue.Entry.policy_files``), where not PATH."""
+    files = files or {}
     if spec == "random":
         return RandomActions()
     if spec == "held":
@@ -181,7 +212,8 @@ def parse(spec: str, noise: float = 0.3) -> Source:
     if spec.startswith("policy:"):
         path, at, own = spec.removeprefix("policy:").rpartition("@")
         if not at:
-            return Policy(spec.removeprefix("policy:"), noise)
+            path = spec.removeprefix("policy:")
+            return Policy(path, noise, files.get(path))
         try:
             own_noise = float(own)
         except ValueError:
@@ -190,7 +222,7 @@ def parse(spec: str, noise: float = 0.3) -> Source:
             raise InvalidArgumentError(
                 f"source {spec!r}: the noise after @ must be a number >= 0, e.g. policy:p.onnx@0.3"
             )
-        return Policy(path, own_noise)
+        return Policy(path, own_noise, files.get(path))
     raise InvalidArgumentError(
         f"unknown source {spec!r}: use random, held, pose, pose:full-pitch, policy:PATH.onnx or policy:PATH.onnx@NOISE"
     )

@@ -20,6 +20,9 @@ class AuditFailed(KpbenchError):
 
 
 SUBMISSIONS = Path("leaderboard", "submissions")
+# The leaderboard folder of the repository this kpbench runs from (a clone): its board's
+# reference results are what the package ships (reference.REFERENCE_BOARD).
+REPOSITORY_LEADERBOARD = Path(__file__).resolve().parents[2] / "leaderboard"
 
 
 def run(
@@ -33,6 +36,7 @@ def run(
     plan=None,
     limits=None,
     tasks: list[str] | None = None,
+    references: bool = True,
 ) -> None:
     """Scores ``files`` (default: every JSON in ``submissions``, default ``leaderboard/submissions``)
     into the board at ``out`` (default: the folder above ``submissions``). Given ``files`` and no
@@ -43,14 +47,20 @@ def run(
     ``measurement.DEFAULT_PLAN``, ``sandbox.DEFAULT_LIMITS``) and records them in ``out`` (in a
     temporary folder when only checking), only those of ``tasks`` if given; the board itself
     never runs a policy. ``audit``
-    checks the records instead (``sample`` episodes re-run; every one if None) and writes nothing."""
-    from kpbench.scoring import board, measurement, render
+    checks the records instead (``sample`` episodes re-run; every one if None) and writes nothing.
+    Given ``files``, they are scored beside the reference results shipped with kpbench
+    (``reference.shipped``; not with ``references=False``), so that a check outside a clone
+    compares them with the reference PPO too. Writing the repository's own board also rewrites
+    the shipped reference board."""
+    from kpbench.scoring import board, measurement, reference, render
     from kpbench.scoring.metrics import BOOTSTRAP_REPS
 
     if reps is not None and reps <= 0:
         raise KpbenchError(f"--reps must be positive, got {reps}")
     if sample is not None and (sample <= 0 or not audit):
         raise KpbenchError(f"--sample needs --audit and a positive count, got {sample}")
+    if not references and not files:
+        raise KpbenchError("--no-references leaves the shipped references out of a check of FILES; give files")
     if tasks and not measure:
         raise KpbenchError("--task picks what --measure measures; add --measure")
     if tasks:
@@ -84,12 +94,19 @@ def run(
                 prune=not files,
                 tasks=tasks,
             )
-    scored = board.score(accepted, records, reps=BOOTSTRAP_REPS if reps is None else reps)
-    warnings = board.simulator_warnings(accepted)
+    shipped = reference.shipped() if files and references else None
+    scoring = list(accepted)
+    if shipped is not None:  # a reference file given itself is scored once, as given
+        given = {s.sha256 for s in accepted}
+        scoring += [s for s in shipped.submissions if s.sha256 not in given]
+        records = records.merged(shipped.records)
+    scored = board.score(scoring, records, reps=BOOTSTRAP_REPS if reps is None else reps)
+    warnings = board.simulator_warnings(scoring)
     for warning in warnings:
         print(f"warning: {warning}", file=sys.stderr)
     if check_only:
-        print(render.tables(scored), end="")
+        names = [s.path.name for s in shipped.submissions] if shipped else []
+        print(render.tables(scored, render.preview_note(names, shipped.not_measured if shipped else 0)), end="")
         print(
             f"checked {len(accepted)} submission(s) in {len(scored.tracks)} track(s); wrote nothing "
             "(--out DIR writes a board)"
@@ -97,6 +114,8 @@ def run(
         where = "above"
     else:
         written = render.write(scored, rejected, out_dir, warnings)
+        if not files and out_dir.resolve() == REPOSITORY_LEADERBOARD.resolve():  # the repository's own board
+            written.append(reference.write_board(folder))
         print(
             f"scored {len(accepted)} submission(s) in {len(scored.tracks)} track(s); "
             f"wrote {', '.join(map(str, written))}"
@@ -127,7 +146,17 @@ def _audit(accepted, records, sample: int | None, folder: Path) -> None:
 
 
 def _score(args: argparse.Namespace) -> None:
-    run(args.files, args.out, args.measure, args.reps, args.submissions, args.audit, args.sample, tasks=args.task)
+    run(
+        args.files,
+        args.out,
+        args.measure,
+        args.reps,
+        args.submissions,
+        args.audit,
+        args.sample,
+        tasks=args.task,
+        references=not args.no_references,
+    )
 
 
 def _reference(args: argparse.Namespace) -> None:
@@ -178,6 +207,12 @@ def add_commands(commands) -> None:
         action="append",
         metavar="ID",
         help="with --measure, measure only the results on this task (repeatable): a board's measurements in parts",
+    )
+    p.add_argument(
+        "--no-references",
+        action="store_true",
+        help="with FILES, leave out the reference entries shipped with kpbench (by default the files are "
+        "scored beside them: the reference PPO's measured results, for P(> PPO joints))",
     )
     p.add_argument(
         "--audit",

@@ -9,22 +9,37 @@ kept at that budget (``policies_at``) where it kept one, and let shorter-budget 
 compared with PPO at their own budget.
 
 The board takes a file as a reference only if ``leaderboard/references.json`` lists its name and
-sha256 (``board.load``); ``submission`` records what it writes there when given the listing."""
+sha256 (``board.load``); ``submission`` records what it writes there when given the listing.
+
+The reference results that the board ranks also ship with the package (``REFERENCE_BOARD``,
+``reference_board.json``, made by ``board_data`` from the leaderboard's reference submissions and
+measurement records): a ``kpbench score FILE`` outside a clone compares the file with them
+(``shipped``). Only measured results ship (their records verbatim, so the board checks them as
+it checks its own); the claimed, unmeasured ones are counted and left out. ``kpbench score``
+rewrites the file whenever it writes the repository's own board, and a test checks that it equals
+what the committed leaderboard gives."""
 
 from __future__ import annotations
 
 import json
 import os
 from collections import defaultdict
+from dataclasses import dataclass
 from pathlib import Path
 
 from kpbench import registry, software
 from kpbench.errors import KpbenchError, MissingFileError
 from kpbench.fileio import write_json_atomic
+from kpbench.scoring import board, measurement
 from kpbench.scoring.board import record_reference
 from kpbench.scoring.schema import MIN_SEEDS, SCHEMA_VERSION
 
 METHOD = "PPO (rsl-rl, the study's Table 1)"
+REPOSITORY = "https://github.com/kpbench/kpbench"  # the project, as the submissions' code_url
+REFERENCE_BOARD = Path(__file__).with_name("reference_board.json")
+BOARD_FORMAT = 1
+# Where the shipped board's sources are in the repository (they do not exist outside a clone).
+BOARD_SOURCES = ("leaderboard/references.json", "leaderboard/measurements.json")
 
 
 def common_software(results: list[dict]) -> dict[str, str | None]:
@@ -105,7 +120,7 @@ def submission(
         "schema_version": SCHEMA_VERSION,
         "method": METHOD if budget is None else f"{METHOD} @ {budget:,} steps",
         "authors": ["kpbench maintainers"],
-        "code_url": "https://github.com/kpbench/kpbench",
+        "code_url": REPOSITORY,
         "description": "kpbench's reference baselines: rsl-rl-lib's OnPolicyRunner with baselines/ppo.toml "
         "(lr 3e-4, gamma 0.99, 2x256 ReLU, 4,000 steps per update, clip 0.2, entropy 1e-4, observation "
         "normalization); evaluation return = mean of 10 deterministic episodes per training seed.",
@@ -117,3 +132,105 @@ def submission(
     if references is not None:
         record_reference(out, references)
     return data
+
+
+def repository_url(path: str) -> str:
+    """The full URL of the repository file ``path`` (relative to the repository's root)."""
+    return f"{REPOSITORY}/blob/main/{path}"
+
+
+def board_data(submissions: str | os.PathLike) -> dict:
+    """The reference board that ships with the package, made from the leaderboard of the
+    submissions folder ``submissions``: each reference submission its ``references.json``
+    lists, with its measured results (claims, policy sha256s) and their measurement records;
+    its other results are only named (``not_measured``). Raises ``KpbenchError`` where a listed
+    reference is missing or rejected."""
+    folder = Path(submissions)
+    listing = board.read_references(board.references_path(folder))
+    missing = [name for name in sorted(listing) if not (folder / name).is_file()]
+    if missing:
+        raise MissingFileError(f"{folder}: the listed reference submission(s) {', '.join(missing)} are missing")
+    accepted, rejected = board.load([folder / name for name in sorted(listing)], listing)
+    if rejected:
+        raise KpbenchError(f"{rejected[0].problems[0]}; the reference board is made from valid references only")
+    records = measurement.load(folder.parent)
+    references, kept = [], {}
+    for reference in accepted:
+        results, not_measured = {}, []
+        for task_id, result in sorted(reference.results.items()):
+            if isinstance(board.measured(reference, task_id, records), str):
+                not_measured.append(task_id)
+                continue
+            seeds = []
+            for entry, policy in zip(result["seeds"], reference.policies[task_id]):
+                name = measurement.key(task_id, policy.sha256)
+                kept[name] = records.measurements[name]
+                seeds.append({"seed": entry["seed"], "return": entry.get("return"), "policy_sha256": policy.sha256})
+            results[task_id] = {"env_steps": result["env_steps"], "seeds": seeds}
+        references.append(
+            {
+                "file": reference.path.name,
+                "sha256": reference.sha256,
+                "method": reference.method,
+                "software": reference.software,
+                "results": results,
+                "not_measured": not_measured,
+            }
+        )
+    return {
+        "format": BOARD_FORMAT,
+        "made_from": list(BOARD_SOURCES),
+        "references": references,
+        "measurements": dict(sorted(kept.items())),
+    }
+
+
+def write_board(submissions: str | os.PathLike, out: str | os.PathLike = REFERENCE_BOARD) -> Path:
+    """Writes ``board_data(submissions)`` to ``out`` (default: the package's own file); returns it."""
+    write_json_atomic(out, board_data(submissions), indent=None, end="\n")
+    return Path(out)
+
+
+@dataclass
+class Shipped:
+    """The reference board as the board takes it: the reference submissions with a measured
+    result (those results only) and the measurement records of their policies."""
+
+    submissions: list[board.Submission]
+    records: measurement.Records
+    not_measured: int  # reference results left out: claimed, not measured yet
+    path: Path
+
+
+def shipped(path: str | os.PathLike = REFERENCE_BOARD) -> Shipped:
+    """The reference board shipped with the package (or at ``path``); raises ``KpbenchError``
+    where it cannot be read (a broken install)."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+        if data.get("format") != BOARD_FORMAT:
+            raise ValueError(f"format {data.get('format')!r}, not {BOARD_FORMAT}")
+        submissions = []
+        for item in data["references"]:
+            results = {
+                task_id: {
+                    "env_steps": r["env_steps"],
+                    "seeds": [{k: s[k] for k in ("seed", "return")} for s in r["seeds"]],
+                }
+                for task_id, r in item["results"].items()
+            }
+            content = {"method": item["method"], "software": item["software"], "reference": True, "results": results}
+            submission = board.Submission(Path(item["file"]), content, item["sha256"], is_reference=True)
+            submission.policies = {
+                registry.spec(task_id).id: [board.PolicyFile(s["policy_sha256"]) for s in r["seeds"]]
+                for task_id, r in item["results"].items()
+            }
+            if results:
+                submissions.append(submission)
+        left_out = sum(len(item["not_measured"]) for item in data["references"])
+        return Shipped(submissions, measurement.Records(dict(data["measurements"]), {}), left_out, path)
+    except (OSError, ValueError, KeyError, TypeError, AttributeError, KpbenchError) as error:
+        raise KpbenchError(
+            f"{path}: the reference board shipped with kpbench cannot be read ({error}); reinstall kpbench, "
+            "or pass --no-references"
+        ) from None

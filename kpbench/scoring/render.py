@@ -72,12 +72,16 @@ MEASURED = (
 )
 
 
-def _rows(entries: list[Entry], text: Callable[[str], str] = str) -> list[list[str]]:
-    """The table's cells, the submissions' own text in them passed through ``text`` (an escape)."""
+REFERENCE_MARK = " (reference)"
+
+
+def _rows(entries: list[Entry], text: Callable[[str], str] = str, mark: bool = False) -> list[list[str]]:
+    """The table's cells, the submissions' own text in them passed through ``text`` (an escape);
+    with ``mark``, the reference entries' methods end in ``REFERENCE_MARK``."""
     return [
         [
             str(rank),
-            text(e.submission.method),
+            text(e.submission.method) + (REFERENCE_MARK if mark and e.submission.is_reference else ""),
             *(_interval(e.metrics[name]) for name in METRICS),
             _probability(e.improvement),
             _seeds(e),
@@ -100,8 +104,8 @@ def _markdown_table(columns: list[str], rows: list[list[str]]) -> list[str]:
     return lines + ["| " + " | ".join(row) + " |" for row in rows]
 
 
-def _table(entries: list[Entry]) -> list[str]:
-    return _markdown_table(COLUMNS, _rows(entries, md_text))
+def _table(entries: list[Entry], mark: bool = False) -> list[str]:
+    return _markdown_table(COLUMNS, _rows(entries, md_text, mark))
 
 
 UNMEASURED_HEADING = "Claimed, not measured"
@@ -114,14 +118,48 @@ def _unmeasured(board: Board) -> list[str]:
     return _markdown_table(UNMEASURED_COLUMNS, _unmeasured_rows(board.unmeasured, md_text))
 
 
-def tables(board: Board) -> str:
-    """Each track's heading and table, and the unmeasured results, as Markdown (what
-    ``kpbench score FILE`` prints)."""
-    lines = []
+def tables(board: Board, note: str = "") -> str:
+    """``note`` (``preview_note``), then each track's heading and table, the reference entries
+    marked, and the unmeasured results, as Markdown (what ``kpbench score FILE`` prints)."""
+    lines = [note] if note else []
     for track, entries in board.tracks.items():
-        lines += [f"## {track.name}", "", *_table(entries), ""]
+        lines += [f"## {track.name}", "", *_table(entries, mark=True), ""]
     if board.unmeasured:
         lines += [f"## {UNMEASURED_HEADING}", "", *_unmeasured(board), ""]
+    return "\n".join(lines)
+
+
+def preview_note(references: list[str], left_out: int) -> str:
+    """What a preview (``kpbench score FILE``) is and where its reference entries come from:
+    ``references``, the reference submissions the package's reference board holds (none: left
+    out), ``left_out`` of their results not measured yet. Files that exist only in the
+    repository are named by their full URL."""
+    from kpbench.scoring.reference import repository_url
+    from kpbench.version import __version__
+
+    lines = [
+        f"# kpbench score: a preview (kpbench {__version__})",
+        "",
+        f"Not the published board ({repository_url('leaderboard/README.md')}): the files given, scored beside ",
+    ]
+    if references:
+        named = ", ".join(repository_url(f"leaderboard/submissions/{name}") for name in references)
+        lines[-1] += (
+            f"kpbench's reference entries (marked{REFERENCE_MARK}), the measured results of {named} as "
+            f"kpbench {__version__} ships them (kpbench/scoring/reference_board.json, made from "
+            f"{repository_url('leaderboard/references.json')} and the records in "
+            f"{repository_url('leaderboard/measurements.json')})"
+        )
+        lines[-1] += f"; {left_out} reference result(s) not measured yet are left out." if left_out else "."
+    else:
+        lines[-1] += "no reference entries (--no-references): P(> PPO joints) is not computed."
+    lines += [
+        "",
+        f"{MEASURED} A result without a measurement is listed under {UNMEASURED_HEADING!r}: "
+        f"`kpbench score FILE --measure` measures its policies here. Submitting: "
+        f"{repository_url('leaderboard/SUBMITTING.md')}.",
+        "",
+    ]
     return "\n".join(lines)
 
 
