@@ -185,10 +185,12 @@ def board_data(submissions: str | os.PathLike) -> dict:
     }
 
 
-def write_board(submissions: str | os.PathLike, out: str | os.PathLike = REFERENCE_BOARD) -> Path:
-    """Writes ``board_data(submissions)`` to ``out`` (default: the package's own file); returns it."""
+def write_board(submissions: str | os.PathLike, out: str | os.PathLike | None = None) -> Path:
+    """Writes ``board_data(submissions)`` to ``out`` (default: ``REFERENCE_BOARD``, the package's
+    own file); returns its path."""
+    out = Path(out or REFERENCE_BOARD)
     write_json_atomic(out, board_data(submissions), indent=None, end="\n")
-    return Path(out)
+    return out
 
 
 @dataclass
@@ -202,10 +204,10 @@ class Shipped:
     path: Path
 
 
-def shipped(path: str | os.PathLike = REFERENCE_BOARD) -> Shipped:
-    """The reference board shipped with the package (or at ``path``); raises ``KpbenchError``
-    where it cannot be read (a broken install)."""
-    path = Path(path)
+def shipped(path: str | os.PathLike | None = None) -> Shipped:
+    """The reference board shipped with the package (``REFERENCE_BOARD``, or the one at
+    ``path``); raises ``KpbenchError`` where it cannot be read (a broken install)."""
+    path = Path(path or REFERENCE_BOARD)
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
         if data.get("format") != BOARD_FORMAT:

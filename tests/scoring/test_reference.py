@@ -1,13 +1,18 @@
 import json
+import shutil
+from pathlib import Path
 
+import numpy as np
 import pytest
 
 from kpbench.cli import main
 from kpbench.errors import KpbenchError
 from kpbench.fileio import file_sha256
-from kpbench.scoring import board
+from kpbench.scoring import board, measurement, reference
+from kpbench.scoring import cli as cli_module
 from kpbench.scoring.reference import submission
 from kpbench.scoring.schema import validate
+from kpbench.version import __version__
 
 SOFTWARE = {"kpbench": "0.1.0", "mujoco": "4.0.1", "dm_control": "1.0.52", "gymnasium": "1.4.0", "torch": "2.13.0"}
 
@@ -94,3 +99,123 @@ def test_reference_submission_records_what_it_writes_and_the_board_takes_it_as_t
     assert main(["reference-submission", "--results", str(results), "--out", str(out)]) == 0
     (ppo,), rejected = board.load([out], board.read_references(listing))
     assert not rejected and ppo.is_reference and ppo.data["results"]["cheetah-joints-v0"]["seeds"][0]["return"] == 600
+
+
+# The reference board shipped with the package (issue 32 item 1).
+
+REPOSITORY = Path(__file__).resolve().parents[2]
+COPIED_SEEDS = 3  # a submission of three of the reference's own cheetah-joints policies
+
+
+def test_the_shipped_reference_board_is_what_the_committed_leaderboard_gives():
+    shipped = json.loads(reference.REFERENCE_BOARD.read_text())
+    assert shipped == reference.board_data(REPOSITORY / "leaderboard" / "submissions"), (
+        "kpbench/scoring/reference_board.json is stale: regenerate it with `kpbench score` (which writes the board)"
+    )
+    records = measurement.load(REPOSITORY / "leaderboard")
+    for name, record in shipped["measurements"].items():
+        assert record == records.measurements[name] and measurement.problems(name, record) == []
+    assert shipped["measurements"], "no measured reference result ships"
+
+
+def test_only_measured_reference_results_ship_and_the_rest_are_named():
+    loaded = reference.shipped()
+    (ppo,) = loaded.submissions  # the 300k reference has no measured result yet
+    assert ppo.is_reference and ppo.path.name == "kpbench-ppo.json"
+    for task_id, files in ppo.policies.items():
+        assert isinstance(board.measured(ppo, task_id, loaded.records), np.ndarray), task_id
+        assert all(measurement.key(task_id, f.sha256) in loaded.records.measurements for f in files)
+    data = json.loads(reference.REFERENCE_BOARD.read_text())
+    assert loaded.not_measured == sum(len(r["not_measured"]) for r in data["references"]) > 0
+
+
+def _copycat(folder: Path) -> Path:
+    """A submission outside any leaderboard folder whose seeds ship copies of three reference
+    policies: its measurements are the shipped reference records (same task, same sha256)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    seeds = []
+    for seed in range(COPIED_SEEDS):
+        name = f"mine-{seed}.onnx"
+        shutil.copy(REPOSITORY / "baselines" / "policies" / f"cheetah-joints-v0-seed{seed}.onnx", folder / name)
+        seeds.append({"seed": seed, "return": 450.0, "policy": name})
+    path = folder / "mine.json"
+    data = {
+        "schema_version": 2,
+        "method": "Copycat",
+        "authors": ["A. Author"],
+        "code_url": "https://example.org/code",
+        "description": "the reference policies again",
+        "software": {"mujoco": "4.0.1", "dm_control": "1.0.52"},
+        "results": {"cheetah-joints-v0": {"env_steps": 1_000_000, "seeds": seeds}},
+    }
+    path.write_text(json.dumps(data))
+    return path
+
+
+def _row(out: str, method: str) -> list[str]:
+    (line,) = [line for line in out.splitlines() if line.startswith(f"| 1 | {method}") or f"| {method} |" in line]
+    return [cell.strip() for cell in line.strip("|").split("|")]
+
+
+def test_a_file_checked_outside_a_clone_is_scored_beside_the_shipped_references(tmp_path, monkeypatch, capsys):
+    """Outside the clone the entry was shown alone, ranked #1, with P(> PPO joints) "-"."""
+    monkeypatch.chdir(tmp_path)  # no leaderboard/ here
+    mine = _copycat(tmp_path / "mine")
+    assert main(["score", "--reps", "200", str(mine)]) == 0
+    out = capsys.readouterr().out
+    ppo = _row(out, "PPO (rsl-rl, the study's Table 1) (reference)")
+    copycat = _row(out, "Copycat")
+    assert ppo[0] in ("1", "2") and copycat[0] in ("1", "2") and copycat[6] != "-" and ppo[6] != "-"
+    assert "cheetah-joints (5), walker-joints (5)" in ppo and "cheetah-joints (3)" in copycat
+    assert f"kpbench score: a preview (kpbench {__version__})" in out
+    for path in (
+        "leaderboard/submissions/kpbench-ppo.json",
+        "leaderboard/measurements.json",
+        "leaderboard/SUBMITTING.md",
+    ):
+        assert f"{reference.REPOSITORY}/blob/main/{path}" in out
+    assert "reference result(s) not measured yet are left out" in out
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["mine"]  # wrote nothing
+
+
+def test_no_references_leaves_them_out(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    mine = _copycat(tmp_path / "mine")
+    assert main(["score", "--reps", "200", "--no-references", str(mine)]) == 0
+    out = capsys.readouterr().out
+    assert "(reference)" not in out and "no reference entries (--no-references)" in out
+    # nor their records: the copied policies are not measured here
+    assert "| Copycat | cheetah-joints-v0 | 1M | 3 | 45.0 | seed 0: not measured yet" in out
+    assert main(["score", "--no-references"]) == 2
+    assert "give files" in capsys.readouterr().err
+
+
+def test_a_reference_file_checked_itself_is_scored_once(capsys):
+    path = REPOSITORY / "leaderboard" / "submissions" / "kpbench-ppo.json"
+    assert main(["score", "--reps", "200", "--submissions", str(path.parent), str(path)]) == 0
+    out = capsys.readouterr().out
+    assert out.count("PPO (rsl-rl, the study's Table 1) (reference)") == 1
+
+
+def test_a_broken_shipped_board_is_one_line(tmp_path, monkeypatch, capsys):
+    broken = tmp_path / "reference_board.json"
+    broken.write_text('{"format": 1, "references": [{"file": "x.json"}]}')
+    monkeypatch.setattr(reference, "REFERENCE_BOARD", broken)
+    mine = _copycat(tmp_path / "mine")
+    assert main(["score", str(mine)]) == 2
+    err = capsys.readouterr().err
+    assert "the reference board shipped with kpbench cannot be read" in err and "Traceback" not in err
+
+
+def test_writing_the_repository_s_board_rewrites_the_shipped_reference_board(tmp_path, monkeypatch, capsys):
+    out = tmp_path / "leaderboard"  # stands for the repository's leaderboard folder, written here
+    monkeypatch.setattr(cli_module, "REPOSITORY_LEADERBOARD", out)
+    monkeypatch.setattr(reference, "REFERENCE_BOARD", tmp_path / "reference_board.json")
+    submissions = REPOSITORY / "leaderboard" / "submissions"
+    assert main(["score", "--reps", "20", "--submissions", str(submissions), "--out", str(out)]) == 0
+    assert str(tmp_path / "reference_board.json") in capsys.readouterr().out
+    assert json.loads((tmp_path / "reference_board.json").read_text()) == json.loads(
+        (REPOSITORY / "kpbench" / "scoring" / "reference_board.json").read_text()
+    )
+    assert main(["score", "--reps", "20", "--submissions", str(submissions), "--out", str(tmp_path / "x")]) == 0
+    assert str(tmp_path / "reference_board.json") not in capsys.readouterr().out  # another folder's board
