@@ -6,7 +6,8 @@ from pathlib import Path
 import pytest
 
 from kpbench import datasets
-from kpbench.datasets import DatasetError, catalogue
+from kpbench.datasets import DatasetError, catalogue, sources
+from kpbench.fileio import file_sha256
 
 REPOSITORY = Path(__file__).resolve().parents[2]
 
@@ -153,3 +154,46 @@ def test_a_name_the_user_passes_is_checked_before_any_path_is_made(name):
 def test_every_shipped_name_is_a_dataset_name():
     for name in catalogue.load():
         assert catalogue.check_name(name) == name and catalogue.cache_path(name).parent == catalogue.cache_dir()
+
+
+# The policies the catalogue collects with ship with the package, addressed by sha256 (issue 32 item 2).
+
+
+def test_every_policy_the_catalogue_collects_with_is_recorded_by_sha256_and_ships(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # not the repository: its relative policy paths lead nowhere here
+    entries = catalogue.load()
+    for name, entry in entries.items():
+        assert {path for path, _ in entry.policies} == _policies(entry), f"{name}: a policy source has no sha256"
+        files = entry.policy_files()
+        for path, sha256 in entry.policies:
+            assert files[path] == sources.shipped_policy(sha256) and file_sha256(files[path]) == sha256, name
+    assert sum(1 for entry in entries.values() if entry.policies) >= 20
+
+
+def test_a_policy_neither_shipped_nor_at_hand_is_one_line(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    plan = datasets.Plan("walker-joints", 42, ("policy:gone.onnx@0",), 0, 21)
+    entry = catalogue.Entry("x", "", plan, (), "0" * 64, "0" * 64, 1, 42, (("gone.onnx", "e" * 64),))
+    with pytest.raises(
+        DatasetError, match=r"policy gone.onnx \(sha256 eeeeeeeeeeee…\) is not shipped with this kpbench"
+    ):
+        entry.policy_files()
+
+
+def test_get_generate_outside_the_clone_collects_with_the_shipped_policies(action_dataset, tmp_path, monkeypatch):
+    """It failed: "the standard datasets' policies are the repository's baselines/policies"."""
+    monkeypatch.chdir(REPOSITORY)
+    entry = datasets.publish(action_dataset)  # a policy source: its sha256 is recorded
+    assert entry["policies"] == {
+        "baselines/policies/walker-joints-v0-seed0.onnx": file_sha256(
+            REPOSITORY / "baselines" / "policies" / "walker-joints-v0-seed0.onnx"
+        )
+    }
+    path = tmp_path / "catalogue.json"
+    path.write_text(json.dumps({"datasets": [entry]}))
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    got = datasets.get(entry["name"], generate=True, progress=False, catalogue_path=str(path))
+    assert file_sha256(got) == entry["sha256"]  # the catalogue's bytes
+    assert list(elsewhere.iterdir()) == []
