@@ -34,6 +34,7 @@ setup(
         "kpbench",
         "kpbench.datasets",
         "kpbench.detector",
+        "kpbench.evaluation",
         "kpbench.observations",
         "kpbench.rl",
         "kpbench.scoring",
