@@ -83,6 +83,9 @@ def run(
         return
     if not check_only:
         records = measurement.load(out_dir).merged(records)
+    shipped = reference.shipped() if files and references else None
+    if shipped is not None:  # their records too: a policy they measured is not measured again
+        records = records.merged(shipped.records)
     if measure:
         with tempfile.TemporaryDirectory() as temporary:
             records = measurement.measure_submissions(
@@ -94,12 +97,10 @@ def run(
                 prune=not files,
                 tasks=tasks,
             )
-    shipped = reference.shipped() if files and references else None
     scoring = list(accepted)
     if shipped is not None:  # a reference file given itself is scored once, as given
         given = {s.sha256 for s in accepted}
         scoring += [s for s in shipped.submissions if s.sha256 not in given]
-        records = records.merged(shipped.records)
     scored = board.score(scoring, records, reps=BOOTSTRAP_REPS if reps is None else reps)
     warnings = board.simulator_warnings(scoring)
     for warning in warnings:

@@ -176,6 +176,8 @@ def test_a_file_checked_outside_a_clone_is_scored_beside_the_shipped_references(
         assert f"{reference.REPOSITORY}/blob/main/{path}" in out
     assert "reference result(s) not measured yet are left out" in out
     assert sorted(p.name for p in tmp_path.iterdir()) == ["mine"]  # wrote nothing
+    assert main(["score", "--reps", "200", "--measure", str(mine)]) == 0
+    assert "3 of 3 policies measured already; 0 to measure now" in capsys.readouterr().out  # the shipped records
 
 
 def test_no_references_leaves_them_out(tmp_path, monkeypatch, capsys):
