@@ -28,7 +28,9 @@ from kpbench.errors import InvalidArgumentError
 from kpbench.observations import PROVIDERS, StepView
 from kpbench.spec import TaskSpec
 
-OBSERVATIONS = ("joints", "true-kp", "learned-kp", "pixels")  # every observation of a domain, in key order
+# Every observation of a domain, by its one name in datasets, exports and Dict keys (an identifier;
+# its tasks spell it with a hyphen, walker-true-kp, and member_ids takes either spelling).
+OBSERVATIONS = ("joints", "true_kp", "learned_kp", "pixels")
 ENTRY_POINT = "kpbench.aligned:AlignedEnv"
 
 
@@ -44,7 +46,9 @@ def member_ids(domain: str, background: str = "black", observations: Sequence[st
     names = [observation.replace("_", "-") for observation in observations]
     unknown = [name for name in names if name not in PROVIDERS]
     if unknown:
-        raise InvalidArgumentError(f"unknown observation(s) {unknown}; choose from {sorted(PROVIDERS)}")
+        raise InvalidArgumentError(
+            f"unknown observation(s) {unknown}; choose from {sorted(map(observation_key, PROVIDERS))}"
+        )
     suffix = "" if background == "black" else f"-{background}"
     return [registry.spec(f"{domain}-{name}{suffix}").id for name in names]
 

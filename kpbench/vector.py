@@ -15,6 +15,7 @@ import contextlib
 import functools
 import multiprocessing as mp
 import os
+import re
 import sys
 import time
 from typing import Any
@@ -42,6 +43,30 @@ from kpbench.workers import (
 VECTORIZATIONS = ("sync", "async")
 AUTORESET_MODES = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
 START_METHOD = "forkserver"  # workers inherit no GL, thread or torch state from the caller
+_MAIN_GUARD = re.compile(r"""__name__\s*==\s*['"]__main__['"]|['"]__main__['"]\s*==\s*__name__""")
+
+
+def _check_main_guard() -> None:
+    """Refuses to start workers from a script without an ``if __name__ == "__main__":`` guard.
+
+    Each worker process imports the caller's main script (forkserver does, like spawn): unguarded,
+    the script runs again in the worker, makes the vector env again, and multiprocessing stops
+    the worker with "An attempt has been made to start a new process before the current process
+    has finished its bootstrapping phase", which the caller only saw as "worker 1 exited with code
+    1". Named here before any worker starts, and in a worker that got that far all the same."""
+    main = sys.modules.get("__main__")
+    path = getattr(main, "__file__", None)
+    inheriting = getattr(mp.current_process(), "_inheriting", False)  # a worker importing the script
+    try:
+        unguarded = bool(path) and not _MAIN_GUARD.search(open(path, encoding="utf-8", errors="replace").read())
+    except OSError:  # no readable script (python -c, a notebook, an embedded interpreter): nothing to check
+        unguarded = False
+    if inheriting or unguarded:
+        raise errors.InvalidArgumentError(
+            f"vectorization='async' started from {path}, which has no `if __name__ == \"__main__\":` guard: "
+            "its worker processes import that script and would run it again; put the code that makes the "
+            "vector env (and what runs it) under the guard, or use vectorization='sync'"
+        )
 
 
 def make_vec(
@@ -127,6 +152,7 @@ class ProcessVectorEnv(gym.vector.VectorEnv):
         **kwargs: Any,
     ) -> None:
         self._timeout = worker_timeout(timeout)
+        _check_main_guard()
         probe = make(task_id, **kwargs)  # spaces and buffer sizes
         self.task_spec = probe.task_spec
         self.num_envs = num_envs

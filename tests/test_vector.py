@@ -176,3 +176,32 @@ def test_the_worker_timeout_comes_from_the_argument_then_the_environment(monkeyp
     for bad in (0, -1, math.nan, True, "5"):
         with pytest.raises(InvalidArgumentError, match=r"timeout .* is not a positive number of seconds"):
             kpbench.make_vec("walker-joints", 2, "sync", timeout=bad)
+
+
+SCRIPT = """import kpbench
+{guard}envs = kpbench.make_vec("walker-joints", 2, vectorization="async")
+{indent}envs.reset(seed=0)
+{indent}print("stepped", envs.step(envs.action_space.sample())[1].shape)
+{indent}envs.close()
+"""
+
+
+@pytest.mark.parametrize("guarded", [False, True])
+def test_a_script_without_a_main_guard_is_told_so(guarded, tmp_path):
+    """Made at a script's top level, the async env failed with 'worker 1 exited with code 1: close
+    it and make a new one', advice that does not name the cause: its workers import the script
+    and run it again."""
+    import subprocess
+    import sys
+
+    script = tmp_path / "train.py"
+    guard, indent = ('if __name__ == "__main__":\n    ', "    ") if guarded else ("", "")
+    script.write_text(SCRIPT.format(guard=guard, indent=indent))
+    run = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=300)
+    if guarded:
+        assert run.returncode == 0 and "stepped (2,)" in run.stdout, run.stderr
+    else:
+        assert run.returncode == 1
+        last = run.stderr.strip().splitlines()[-1]
+        assert last.startswith("kpbench.errors.InvalidArgumentError: ") and str(script) in last
+        assert 'no `if __name__ == "__main__":` guard' in last and "exited with code" not in run.stderr

@@ -7,16 +7,26 @@ import json
 
 from kpbench import clitools
 
+# kpbench.aligned.OBSERVATIONS, spelled out: the parser is built without importing the envs.
+OBSERVATIONS = ("joints", "true_kp", "learned_kp", "pixels")
+
 CATALOGUE_HELP = "catalogue JSON to use instead of kpbench's own"
+DEFAULT_EPISODE_FRAMES = 250
 
 
 def _collect(args: argparse.Namespace) -> None:
     from kpbench import datasets
     from kpbench.fileio import file_sha256
 
-    plan = datasets.Plan(
-        args.id, args.frames, tuple(args.source), args.seed, args.episode_steps, args.shards, args.noise
-    )
+    if args.episodes is not None:
+        plan = datasets.Plan.of_episodes(
+            args.id, args.episodes, tuple(args.source), args.seed, args.episode_steps, args.shards, args.noise
+        )
+    else:
+        steps = args.episode_steps or DEFAULT_EPISODE_FRAMES
+        plan = datasets.Plan(
+            args.id, args.frames or 10000, tuple(args.source), args.seed, steps, args.shards, args.noise
+        )
     path = datasets.collect(plan, args.out, processes=args.processes)  # verified in full before it appears
     sha256 = file_sha256(path)
     print(f"wrote {path} ({plan.frames} frames, {path.stat().st_size / 1e6:.1f} MB, sha256 {sha256})")
@@ -75,9 +85,18 @@ def _export(args: argparse.Namespace) -> None:
     from kpbench import datasets
     from kpbench.datasets import minari_export
 
-    episodes = datasets.load(args.dataset, split=args.split, kind="episodes", observations=args.observations)
-    path = minari_export.export(episodes, args.minari, data_format=args.data_format)
-    print(f"wrote Minari dataset {args.minari} ({len(episodes)} episodes) to {path}")
+    if args.split == "train+test":
+        paths = minari_export.export_splits(
+            datasets.resolve(args.dataset), args.minari, args.observations, data_format=args.data_format
+        )
+        ids = [args.minari, minari_export.held_out_id(args.minari)]
+    else:
+        episodes = datasets.load(args.dataset, split=args.split, kind="episodes", observations=args.observations)
+        paths, ids = [minari_export.export(episodes, args.minari, data_format=args.data_format)], [args.minari]
+    from minari import load_dataset
+
+    for dataset_id, path in zip(ids, paths):
+        print(f"wrote Minari dataset {dataset_id} ({load_dataset(dataset_id).total_episodes} episodes) to {path}")
     print(f"read it with: minari.load_dataset({args.minari!r}); `minari show {args.minari}` describes it")
 
 
@@ -104,7 +123,15 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
         "and state from TASK_ID into one HDF5 file, in parallel, written atomically.",
     )
     p.add_argument("id", help="task id: its domain and background (and, for policy sources, its observation)")
-    p.add_argument("--frames", type=int, default=10000, help="frames in all (default 10000)")
+    size = p.add_mutually_exclusive_group()
+    size.add_argument(
+        "--frames", type=int, help="frames in all (default 10000); the last episode of a share may be short"
+    )
+    size.add_argument(
+        "--episodes",
+        type=int,
+        help="N whole episodes instead, every one of --episode-steps frames (default there: the task's whole episode)",
+    )
     p.add_argument(
         "--source",
         action="append",
@@ -113,7 +140,13 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--seed", type=int, default=0, help="seed of everything but GL output (default 0)")
     p.add_argument("--out", required=True, help="output FILE.h5")
-    p.add_argument("--episode-steps", type=int, default=250, help="frames per episode (default 250)")
+    p.add_argument(
+        "--episode-steps",
+        type=int,
+        metavar="FRAMES",
+        help=f"frames per episode, T + 1 for T steps (default {DEFAULT_EPISODE_FRAMES}; with --episodes, 1001 "
+        "for a 1000-step task)",
+    )
     p.add_argument("--shards", type=int, default=2, help="fixed split of the work; part of the result (default 2)")
     p.add_argument("--noise", type=float, default=0.3, help="action noise std of policy sources (default 0.3)")
     p.add_argument("--processes", type=int, help="worker processes (default: one per core, at most --shards)")
@@ -149,18 +182,25 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
         description="Write the episodes of NAME (a catalogue dataset in the cache) or FILE.h5 as Minari "
         "dataset DATASET_ID in $MINARI_DATASETS_PATH (default ~/.minari/datasets): a Dict of the "
         "observations asked for, actions, rewards, terminations, truncations, the true 2D keypoints in "
-        "infos, and the env spec (recover_environment() gives the kpbench env back).",
+        "infos, the env spec (recover_environment() gives the kpbench env back), each episode's split "
+        "and reference scores for minari.get_normalized_score. One observation is stored as its Box.",
     )
     p.add_argument("dataset", metavar="NAME|FILE", help="a catalogue dataset's name or a .h5 file")
     p.add_argument("--minari", required=True, metavar="DATASET_ID", help="e.g. kpbench/walker-black/expert-v0")
     p.add_argument(
         "--observations",
         nargs="+",
-        choices=["joints", "true_kp", "learned_kp", "pixels"],
-        default=["joints", "true_kp", "learned_kp", "pixels"],
-        help="observations to include (default all four)",
+        choices=list(OBSERVATIONS),
+        default=list(OBSERVATIONS),
+        help="observations to include (default all four; one is stored as its Box, several as a Dict)",
     )
-    p.add_argument("--split", choices=["train", "test", "all"], default="all", help="episodes to export (default all)")
+    p.add_argument(
+        "--split",
+        choices=["train+test", "train", "test", "all"],
+        default="train+test",
+        help="train+test (default): the train episodes as DATASET_ID, the held-out ones as its -test twin "
+        "(kpbench/walker-black/expert-test-v0); else one dataset of that split",
+    )
     p.add_argument("--data-format", choices=["hdf5", "arrow"], default="hdf5", help="Minari's backend (default hdf5)")
     p.set_defaults(run=_export)
 

@@ -35,7 +35,14 @@ _progress = None  # a shared frame counter, set in each worker
 
 @dataclasses.dataclass(frozen=True)
 class Plan:
-    """Everything that determines a collection; ``command`` reproduces it."""
+    """Everything that determines a collection; ``command`` reproduces it.
+
+    ``episode_steps`` counts frames: an episode of T steps is T + 1 frames (1001 for a whole
+    1000-step episode). ``frames`` are split over shards and sources and cut into episodes of
+    ``episode_steps``, the last of each share shorter where they do not divide; a plan of
+    ``episodes`` (``Plan.of_episodes``, ``--episodes N``) splits whole episodes instead, so that
+    every episode has ``episode_steps`` frames.
+    """
 
     task_id: str
     frames: int
@@ -44,10 +51,34 @@ class Plan:
     episode_steps: int = 250
     shards: int = 2
     noise: float = 0.3
+    episodes: int | None = None
+
+    @classmethod
+    def of_episodes(
+        cls,
+        task_id: str,
+        episodes: int,
+        sources: tuple[str, ...],
+        seed: int,
+        episode_steps: int | None = None,
+        shards: int = 2,
+        noise: float = 0.3,
+    ) -> Plan:
+        """``episodes`` whole episodes of ``episode_steps`` frames each (default: the task's whole
+        episode, its steps + 1)."""
+        episode_steps = episode_steps or registry.spec(task_id).episode_steps + 1
+        if not isinstance(episodes, int) or episodes < 1:
+            raise InvalidArgumentError(f"--episodes must be a positive integer, got {episodes!r}")
+        return cls(task_id, episodes * episode_steps, sources, seed, episode_steps, shards, noise, episodes)
 
     def __post_init__(self) -> None:
         if self.frames < 1 or self.episode_steps < 2 or self.shards < 1:
             raise InvalidArgumentError("--frames must be >= 1, --episode-steps >= 2 and --shards >= 1")
+        if self.episodes is not None and self.frames != self.episodes * self.episode_steps:
+            raise InvalidArgumentError(
+                f"{self.episodes} episodes of {self.episode_steps} frames are "
+                f"{self.episodes * self.episode_steps} frames, not {self.frames}"
+            )
         if not self.sources:
             raise InvalidArgumentError("give at least one --source")
         for source in self.sources:
@@ -64,7 +95,8 @@ class Plan:
     @property
     def command(self) -> str:
         """The ``kpbench data collect`` command that reproduces this plan."""
-        parts = ["kpbench data collect", self.task_id, f"--frames {self.frames}"]
+        size = f"--frames {self.frames}" if self.episodes is None else f"--episodes {self.episodes}"
+        parts = ["kpbench data collect", self.task_id, size]
         parts += [f"--source {s}" for s in self.sources]
         parts += [f"--seed {self.seed}", f"--episode-steps {self.episode_steps}", f"--shards {self.shards}"]
         if any(s.startswith("policy:") for s in self.sources):
@@ -72,7 +104,14 @@ class Plan:
         return " ".join([*parts, "--out FILE.h5"])
 
     def shard_jobs(self) -> list[list[tuple[int, int]]]:
-        """Per shard, per source: (source index, frames)."""
+        """Per shard, per source: (source index, frames); whole episodes for a plan of ``episodes``
+        (shards left without one are dropped)."""
+        if self.episodes is not None:
+            jobs = [
+                [(i, n * self.episode_steps) for i, n in enumerate(_split(shard, len(self.sources))) if n > 0]
+                for shard in _split(self.episodes, self.shards)
+            ]
+            return [job for job in jobs if job]
         return [
             [(i, n) for i, n in enumerate(_split(shard_frames, len(self.sources))) if n > 0]
             for shard_frames in _split(self.frames, self.shards)

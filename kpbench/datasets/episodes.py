@@ -120,6 +120,7 @@ class Episodes(Sequence[Episode]):
             self._columns = columns.read(file, self.path)
         if split not in (*schema.SPLITS, "all"):
             raise InvalidArgumentError(f"split {split!r} is not one of {[*schema.SPLITS, 'all']}")
+        self.split = split
         self._bounds = self._episode_bounds(split)
 
     def _check_sources(self, sources: list[str]) -> None:
@@ -156,6 +157,17 @@ class Episodes(Sequence[Episode]):
     def observation_keys(self) -> list[str]:
         """The Dict keys of the observations, in order (``joints``, ``true_kp``, ...)."""
         return [aligned.observation_key(registry.spec(task_id).observation) for task_id in self.task_ids]
+
+    @property
+    def episode_steps(self) -> list[int]:
+        """T, the steps of each episode, in order."""
+        return [end - start - 1 for start, end in self._bounds]
+
+    @property
+    def episode_splits(self) -> list[tuple[int, str]]:
+        """Each episode's number in the file and its split ("train" or "test"), in order."""
+        names = {code: name for name, code in schema.SPLITS.items()}
+        return [(int(self._columns["episode"][s]), names[int(self._columns["split"][s])]) for s, _ in self._bounds]
 
     @property
     def rows(self) -> int:

@@ -9,6 +9,7 @@ import pytest
 
 import kpbench
 from kpbench import datasets
+from kpbench.cli import main
 from kpbench.datasets import schema
 from kpbench.fileio import file_sha256
 
@@ -226,3 +227,36 @@ def test_a_file_size_limit_during_collection_is_one_line_and_leaves_nothing(tmp_
     )
     assert "it needs about" in last and "raise the limit" in last
     assert list(out.parent.iterdir()) == []
+
+
+def _episode_lengths(path) -> list[int]:
+    with schema.open_checked(path) as file:
+        episodes = file["episode"][()]
+    return np.bincount(episodes).tolist()
+
+
+def test_episodes_n_makes_n_whole_episodes_over_any_shards(tmp_path, capsys):
+    """``--frames 5005 --episode-steps 1001`` with 2 shards gave 6 uneven episodes, not 5; the
+    same case, scaled down: 55 frames of 11-frame episodes over 2 shards."""
+    uneven = datasets.Plan("walker-joints", 55, ("random",), seed=0, episode_steps=11, shards=2)
+    assert sorted(n for job in uneven.shard_jobs() for _, n in job) == [27, 28]  # 6 episodes: 11, 11, 5, 11, 11, 6
+    out = tmp_path / "five.h5"
+    args = ["data", "collect", "walker-joints", "--source", "random", "--episodes", "5", "--episode-steps", "11"]
+    assert main([*args, "--out", str(out)]) == 0
+    assert _episode_lengths(out) == [11] * 5
+    with schema.open_checked(out) as file:
+        command = schema.read_attributes(file)["command"]
+    assert "--episodes 5 " in command and "--frames" not in command
+    assert "(55 frames" in capsys.readouterr().out
+
+
+def test_whole_episodes_by_default_and_no_empty_shards():
+    plan = datasets.Plan.of_episodes("walker-joints", 1, ("random", "random"), seed=0, shards=4)
+    assert plan.episode_steps == kpbench.spec("walker-joints").episode_steps + 1 and plan.frames == 1001
+    assert plan.shard_jobs() == [[(0, 1001)]]
+    with pytest.raises(ValueError, match="--episodes must be a positive integer"):
+        datasets.Plan.of_episodes("walker-joints", 0, ("random",), seed=0)
+    with pytest.raises(ValueError, match="not 30"):
+        datasets.Plan("walker-joints", 30, ("random",), seed=0, episode_steps=11, episodes=2)
+    with pytest.raises(SystemExit):  # --frames and --episodes together
+        main(["data", "collect", "walker-joints", "--source", "random", "--episodes", "2", "--frames", "9"])
