@@ -94,7 +94,7 @@ def reference_scores(episodes: Episodes, catalogue_path: str | None = None) -> R
     robot and background, where it has both and ``episodes`` are whole episodes of the same
     length as theirs (scores of 1000-step episodes mean nothing for 20-step ones); else None."""
     task = registry.spec(episodes.task_ids[0])
-    lengths = {episode_steps for episode_steps in episodes.episode_steps}
+    lengths = set(episodes.episode_steps)
     found: dict[str, catalogue.Entry] = {}
     for entry in catalogue.load(catalogue_path).values():
         spec = registry.spec(entry.plan.task_id)
@@ -114,7 +114,7 @@ def reference_scores(episodes: Episodes, catalogue_path: str | None = None) -> R
         expert.mean_return,
         f"ref_min_score {random.mean_return:g} and ref_max_score {expert.mean_return:g} are the mean returns "
         f"of kpbench's catalogue datasets {random.name} ({', '.join(random.plan.sources)}) and {expert.name} "
-        f"({', '.join(expert.plan.sources)}, action noise {expert.plan.noise:g}): the same robot and background",
+        f"({', '.join(expert.plan.sources)}; @ gives the action noise): the same robot and background",
     )
 
 
