@@ -20,6 +20,9 @@ def catalogue_policies() -> list[str]:
     return sorted(path.removeprefix("baselines/") for path in paths)
 
 
+# The docs site (docs/, Sphinx with Furo and MyST), at the releases it was built with.
+DOCS = ["sphinx>=9.0.4,<10", "furo>=2025.12.19,<2027", "myst-parser>=5.2.0,<6"]
+
 setup(
     name="kpbench",
     version=VERSION,
@@ -95,7 +98,9 @@ setup(
             "rliable>=1.2,<2",
             "pandas>=1.4,<3",
             "minari[hdf5]>=0.5.4,<0.6",  # the Minari export is tested against the real package
+            *DOCS,  # the docs site is built offline by a test, warnings as errors
         ],
+        "docs": DOCS,
         "ray": ["ray>=2.9,<3"],
         # kpbench data export --minari (tested with 0.5.4; its jpeg_encoding=False keeps images lossless).
         "minari": ["minari[hdf5]>=0.5.4,<0.6"],
