@@ -9,11 +9,12 @@ import subprocess
 import sys
 from collections.abc import Iterable
 
+import numpy as np
 from tqdm import tqdm
 
 from kpbench import glbackend, registry, timing
 from kpbench.backgrounds import BACKGROUNDS
-from kpbench.loops import async_loop, single_loop
+from kpbench.loops import async_loop, random_actions, single_loop
 from kpbench.observations import PROVIDERS
 from kpbench.tasks import DOMAINS
 from kpbench.timing import REPEATS
@@ -152,6 +153,133 @@ def write_json(rows: list[Row], path: str, seconds: float, steal: float) -> None
         path,
         [dataclasses.asdict(r) for r in rows],
         seconds_per_config=seconds,
+        repeats=REPEATS,
+        cpu_steal_fraction=steal,
+        mujoco_gl=os.environ.get("MUJOCO_GL"),
+    )
+
+
+# -- the targets: kpbench's envs against the floors they are held to, in this process --------
+
+DM_STEP = "dm_control Environment.step"
+RENDER_FLOOR = "physics + mjr_render + mjr_readPixels"
+# (loop, the loop it is held to, the least ratio it should reach): issue 29's targets.
+TARGETS = (
+    ("joints", DM_STEP, 1.0),
+    ("true-kp", DM_STEP, 1.0),
+    ("pixels", RENDER_FLOOR, 0.95),
+    ("learned-kp", "pixels", 0.7),
+)
+
+
+@dataclasses.dataclass
+class TargetRow:
+    """One loop of one domain under one load, and its ratio over the loop it is held to."""
+
+    domain: str
+    load: str
+    loop: str
+    steps_per_s: float
+    baseline: str = ""
+    vs_baseline: float = float("nan")
+    target: float = float("nan")
+    load_average: float = float("nan")  # the 1-minute load average after the domain's timings
+
+    @property
+    def met(self) -> bool | None:
+        """Whether the ratio reaches its target (None for the baselines)."""
+        return None if not self.baseline else bool(self.vs_baseline >= self.target)
+
+
+def dm_control_step_loop(domain: str):
+    """dm_control's own env of ``domain`` (``suite.load``) and a loop of its ``Environment.step``
+    with kpbench's random actions, resetting when an episode ends, as a user of dm_control runs it."""
+    from dm_control import suite
+
+    from kpbench.robot import quiet_model_warnings
+
+    with quiet_model_warnings():
+        env = suite.load(domain, DOMAINS[domain].suite_task, task_kwargs={"random": 0})
+    env.reset()
+    actions = random_actions(env.action_spec().shape)
+
+    def step(i: int) -> None:
+        if env.step(actions[i % len(actions)]).last():
+            env.reset()
+
+    return env, (step, 1)
+
+
+def render_floor_loop(domain: str):
+    """The bare cost of a pixels step: MuJoCo steps on the pixels task's model (random controls)
+    and a frame drawn and read back with kpbench's render settings, and nothing else
+    (``Renderer.render_bare``). Returns the env that holds the model and renderer, and the loop."""
+    import mujoco
+
+    from kpbench.env import make
+
+    env = make(f"{domain}-pixels")
+    env.reset(seed=0)
+    model, data, renderer, substeps = env._model, env._data, env._renderer, env._substeps
+    actions = random_actions(env.action_space.shape).astype(np.float64)
+
+    def step(i: int) -> None:
+        data.ctrl[:] = actions[i % len(actions)]
+        mujoco.mj_step(model, data, substeps)
+        renderer.render_bare(data)
+
+    return env, (step, 1)
+
+
+def targets(domains: Iterable[str] = tuple(DOMAINS), seconds: float = 2.0, loads: Iterable[str] = timing.LOADS):
+    """A ``TargetRow`` per domain, load and loop: dm_control's step, the render floor and
+    kpbench's joints, true-kp, pixels and learned-kp envs of the domain, all taking turns in one
+    ``timing.rates`` call, so that each ratio compares loops that saw the same moments."""
+    loads, domains = list(loads), list(domains)
+    rows: list[TargetRow] = []
+    with tqdm(total=len(loads) * len(domains), desc="kpbench bench env --targets", unit="domain") as progress:
+        for name in loads:
+            for domain in domains:
+                made = {DM_STEP: dm_control_step_loop(domain), RENDER_FLOOR: render_floor_loop(domain)}
+                made.update({loop: single_loop(f"{domain}-{loop}") for loop, _, _ in TARGETS})
+                try:
+                    with timing.load(name):
+                        measured = dict(zip(made, timing.rates([loop for _, loop in made.values()], seconds)))
+                        average = os.getloadavg()[0]
+                finally:
+                    for env, _ in made.values():
+                        env.close()
+                rows += [
+                    TargetRow(domain, name, loop, measured[loop], load_average=average)
+                    for loop in (DM_STEP, RENDER_FLOOR)
+                ]
+                rows += [
+                    TargetRow(domain, name, loop, measured[loop], base, measured[loop] / measured[base], least, average)
+                    for loop, base, least in TARGETS
+                ]
+                progress.update()
+    return rows
+
+
+def targets_table(rows: list[TargetRow]) -> str:
+    """The rows of ``targets`` as a fixed-width text table."""
+    header = f"{'domain':8} {'load':5} {'loop':38} {'steps/s':>8} {'load avg':>8} {'ratio':>6} {'target':>6}  vs"
+    lines = [header, "-" * (len(header) + 30)]
+    for r in rows:
+        ratio = f"{r.vs_baseline:6.2f} {r.target:6.2f}  {r.baseline}" + ("" if r.met else "  (below target)")
+        lines.append(
+            f"{r.domain:8} {r.load:5} {r.loop:38} {r.steps_per_s:8.0f} {r.load_average:8.2f} "
+            + (ratio if r.baseline else "")
+        )
+    return "\n".join(lines)
+
+
+def write_targets_json(rows: list[TargetRow], path: str, seconds: float, steal: float) -> None:
+    """Writes the rows of ``targets`` as the bench's JSON report (``timing.write_report``)."""
+    timing.write_report(
+        path,
+        [{**dataclasses.asdict(r), "met": r.met} for r in rows],
+        seconds_per_loop=seconds,
         repeats=REPEATS,
         cpu_steal_fraction=steal,
         mujoco_gl=os.environ.get("MUJOCO_GL"),

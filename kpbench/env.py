@@ -10,7 +10,10 @@ from collections.abc import Mapping
 from typing import Any
 
 import gymnasium as gym
+import mujoco
 import numpy as np
+from dm_control.mujoco import engine
+from dm_control.rl import control
 from gymnasium import spaces
 
 from kpbench import backgrounds, registry
@@ -24,6 +27,112 @@ from kpbench.tasks import DOMAINS
 
 ENV_KWARGS = ("render_mode", "weights", "include_confidence", "detector")  # detector: weights' old name
 RESET_OPTIONS = ("texture",)
+_PENDING = object()  # an info value not computed yet
+
+
+class StepInfo(dict):
+    """The ``info`` of a reset or step: a dict whose ``keypoints_2d`` and ``keypoints_3d`` are
+    made from the step's camera-frame keypoints when first read, so that a loop that never reads
+    them does not pay for the projection (a tenth of a cheetah step).
+
+    Every key is there from the start; any read of a value (``[]``, ``get``, ``items``,
+    ``values``, ``copy``, ``{**info}``, ``==``, ``repr``, pickling) computes them first, from the
+    arrays of that step, so the values are exactly those an eager dict would hold. A copy or a
+    pickle is a plain dict.
+    """
+
+    __slots__ = ("_camera", "_project")
+
+    def _resolved(self) -> StepInfo:
+        camera_frame = getattr(self, "_camera", None)  # unset on a StepInfo made elsewhere
+        if camera_frame is not None:
+            self._camera = None
+            if dict.__getitem__(self, "keypoints_2d") is _PENDING:
+                dict.__setitem__(self, "keypoints_2d", self._project(camera_frame))
+            if dict.__getitem__(self, "keypoints_3d") is _PENDING:
+                dict.__setitem__(self, "keypoints_3d", camera_frame.astype(np.float32))
+        return self
+
+    def __getitem__(self, key: Any) -> Any:
+        value = dict.__getitem__(self, key)
+        return dict.__getitem__(self._resolved(), key) if value is _PENDING else value
+
+    def __iter__(self):  # overridden, so that dict(info) and {**info} read values through __getitem__
+        return dict.__iter__(self)
+
+    def __reduce__(self):
+        return dict, (dict(self.items()),)
+
+    def __eq__(self, other: object) -> bool:
+        return dict.__eq__(self._resolved(), other)
+
+    def __ne__(self, other: object) -> bool:
+        return dict.__ne__(self._resolved(), other)
+
+    __hash__ = None  # as dict's
+
+    def __or__(self, other):
+        return dict(self.items()) | other
+
+    def __ror__(self, other):
+        return other | dict(self.items())
+
+
+def _resolving(name: str):
+    method = getattr(dict, name)
+
+    def resolving(self, *args, **kwargs):
+        return method(self._resolved(), *args, **kwargs)
+
+    resolving.__name__ = resolving.__qualname__ = name
+    resolving.__doc__ = method.__doc__
+    return resolving
+
+
+class PhysicsStepper:
+    """dm_control's ``Physics.step(n)`` without its Python wrapper: the same MuJoCo calls in the
+    same order (legacy stepping: ``mj_step2``, ``n - 1`` more ``mj_step``, then ``mj_step1``, so
+    positions and velocities stay up to date), and the same ``PhysicsError`` on a new MuJoCo
+    warning. The wrapper costs about 20 us a step, a fifth of a cheetah step (one substep).
+    A ``Physics`` that steps otherwise (not legacy, RK4, its own ``step``) keeps dm_control's."""
+
+    def __init__(self, physics: engine.Physics, substeps: int) -> None:
+        self.physics = physics
+        self.substeps = substeps
+        self._model, self._data = physics.model.ptr, physics.data.ptr
+        self._warnings = self._data.warning.number
+        self.direct = (
+            type(physics).step is engine.Physics.step
+            and physics.legacy_step
+            and self._model.opt.integrator != mujoco.mjtIntegrator.mjINT_RK4.value
+        )
+
+    def step(self) -> None:
+        """Advances the physics by one env step (``substeps`` MuJoCo steps)."""
+        if not self.direct:
+            self.physics.step(self.substeps)
+            return
+        before = self._warnings.tobytes()
+        mujoco.mj_step2(self._model, self._data)
+        if self.substeps > 1:
+            mujoco.mj_step(self._model, self._data, self.substeps - 1)
+        mujoco.mj_step1(self._model, self._data)
+        if self._warnings.tobytes() != before:  # rare: then dm_control's own test of the counts
+            self._check(np.frombuffer(before, dtype=self._warnings.dtype))
+
+    def _check(self, before: np.ndarray) -> None:
+        new = np.greater(self._warnings, before)
+        if not new.any():
+            return
+        names = ", ".join(np.compress(new, list(mujoco.mjtWarning.__members__)))
+        message = engine._INVALID_PHYSICS_STATE.format(warning_names=names)
+        if getattr(self.physics, "_warnings_cause_exception", True):  # False in suppress_physics_errors()
+            raise control.PhysicsError(message)
+        engine.logging.warning(message)
+
+
+for _name in ("get", "items", "values", "copy", "pop", "popitem", "setdefault", "__repr__"):
+    setattr(StepInfo, _name, _resolving(_name))
 
 
 class KeypointEnv(gym.Env):
@@ -79,6 +188,7 @@ class KeypointEnv(gym.Env):
         self._random = np.random.RandomState(0)  # reseeded from np_random at every reset
         self._task = domain.make_task(self._random)
         self._substeps = round(domain.control_timestep / self._model.opt.timestep)
+        self._stepper = PhysicsStepper(self.physics, self._substeps)
         self.metadata = {**self.metadata, "render_fps": round(1 / domain.control_timestep)}
 
         self.robot = Robot(domain, self._model, self._data, task.render)
@@ -144,7 +254,7 @@ class KeypointEnv(gym.Env):
             raise RuntimeError(f"{self.task_spec.id}: call reset() before step() (the episode is over or not begun)")
         action = check_action(action, self._action_shape, self.task_spec.id)
         self._task.before_step(action, self.physics)
-        self.physics.step(self._substeps)
+        self._stepper.step()
         self._task.after_step(self.physics)
         reward = float(self._task.get_reward(self.physics))
         self._steps += 1
@@ -201,17 +311,14 @@ class KeypointEnv(gym.Env):
             raise InvalidArgumentError(f"texture {texture!r} does not belong to background {self._background.name!r}")
         return int(texture.rsplit("-", 1)[1])
 
-    def keypoint_info(self) -> dict[str, Any]:
+    def keypoint_info(self) -> StepInfo:
         """The ``info`` of the current state: true keypoints, physics state, texture id."""
         return self._info(self.robot.state(), self.robot.keypoints_camera())
 
-    def _info(self, state: np.ndarray, keypoints_camera: np.ndarray) -> dict[str, Any]:
-        return {
-            "keypoints_2d": self.robot.project(keypoints_camera),
-            "keypoints_3d": keypoints_camera.astype(np.float32),
-            "state": state,
-            "texture": self._texture,
-        }
+    def _info(self, state: np.ndarray, keypoints_camera: np.ndarray) -> StepInfo:
+        info = StepInfo(keypoints_2d=_PENDING, keypoints_3d=_PENDING, state=state, texture=self._texture)
+        info._camera, info._project = keypoints_camera, self.robot.project
+        return info
 
     def _view(self) -> tuple[StepView, dict[str, Any]]:
         state = self.robot.state()

@@ -67,6 +67,16 @@ def _bench(args: argparse.Namespace) -> None:
     from kpbench import bench
 
     before = timing.cpu_times()
+    if args.targets:
+        found = bench.targets(args.domains, seconds=args.seconds, loads=args.loads)
+        steal = timing.steal_fraction(before, timing.cpu_times())
+        table = bench.targets_table(found) + (
+            f"\nratio: steps/s over the loop named, the loops taking turns in one process (best of {timing.REPEATS}); "
+            f"CPU time stolen by the hypervisor: {steal:.1%}"
+        )
+        write = lambda path: bench.write_targets_json(found, path, args.seconds, steal)  # noqa: E731
+        clitools.print_table(table, args.json, write)
+        return
     rows = bench.run(args.domains, args.observations, args.backgrounds, seconds=args.seconds, vector=not args.no_vector)
     steal = timing.steal_fraction(before, timing.cpu_times())
     table = bench.table(rows) + (
@@ -116,6 +126,21 @@ def _add_bench_options(p: argparse.ArgumentParser, shown: bool = True) -> None:
         "--backgrounds", nargs="+", default=list(BACKGROUNDS), choices=list(BACKGROUNDS), help=described(None)
     )
     p.add_argument("--no-vector", action="store_true", help=described("skip the async x2 vector envs"))
+    p.add_argument(
+        "--targets",
+        action="store_true",
+        help=described(
+            "instead: in one process, joints and true-kp against dm_control's Environment.step, pixels against "
+            "the bare render floor, learned-kp against pixels, with the ratio each should reach"
+        ),
+    )
+    p.add_argument(
+        "--loads",
+        nargs="+",
+        default=["idle", "busy"],
+        choices=["idle", "busy"],
+        help=described("with --targets: idle, and/or beside a process spinning on one core (default both)"),
+    )
 
 
 BENCHMARK = clitools.Benchmark(

@@ -139,6 +139,17 @@ class Renderer:
             mujoco.mjr_readPixels(self._pixels, None, self._viewport, self._context)
             return self._pixels[::-1].copy()  # OpenGL's first row is the bottom one
 
+    def render_bare(self, data: mujoco.MjData) -> None:
+        """Draws the current state into the internal buffer with the context made current and
+        nothing else: no lock, no release, no flipped copy. The floor that ``kpbench bench env
+        --targets`` holds ``render`` to; the renderer must have drawn a frame before."""
+        self._gl.make_current()
+        mujoco.mjv_updateScene(
+            self._model, data, self._option, self._perturb, self._camera, mujoco.mjtCatBit.mjCAT_ALL, self._scene
+        )
+        mujoco.mjr_render(self._viewport, self._scene, self._context)
+        mujoco.mjr_readPixels(self._pixels, None, self._viewport, self._context)
+
     def upload_texture(self, texture_id: int) -> None:
         """Sends a texture edited in ``model.tex_data`` to the GPU (a no-op before the first frame)."""
         if self._context is not None:

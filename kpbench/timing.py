@@ -7,10 +7,13 @@ path into a fresh interpreter that must never import kpbench (its raw dm_control
 
 from __future__ import annotations
 
+import contextlib
 import os
 import platform
+import subprocess
+import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +21,23 @@ REPEATS = 5  # each rate is the best of this many timings: the VM's neighbours c
 CHUNK = 10  # calls between two readings of the clock
 
 Loop = tuple[Callable[[int], Any], int]  # (call i, units of work per call)
+LOADS = ("idle", "busy")  # busy: another process spins on one core throughout, as a user's second job would
+
+
+@contextlib.contextmanager
+def load(name: str) -> Iterator[None]:
+    """Runs the body under one of ``LOADS``."""
+    if name not in LOADS:
+        from kpbench.errors import InvalidArgumentError  # here: this file is also loaded without kpbench
+
+        raise InvalidArgumentError(f"load {name!r} is not one of {LOADS}")
+    spinner = subprocess.Popen([sys.executable, "-c", "while True: pass"]) if name != "idle" else None
+    try:
+        yield
+    finally:
+        if spinner is not None:
+            spinner.kill()
+            spinner.wait()
 
 
 def rates(loops: Sequence[Loop], seconds: float, repeats: int = REPEATS, chunk: int = CHUNK) -> list[float]:

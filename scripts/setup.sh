@@ -73,12 +73,17 @@ if [ "$WITH_TESTS" = 1 ] && ! command -v chromium >/dev/null; then
 fi
 
 [ -x "$VENV/bin/python" ] || "$PYTHON" -m venv "$VENV"
+# pip's own lines, less the ones about packages already in place: each download with its size,
+# then what it installs, so that a first install of several minutes shows where it is.
 pip_install() {
   # Some machines list local package folders that do not exist; pip warns once per package.
-  "$VENV/bin/python" -m pip --disable-pip-version-check -q install "$@" \
-    2> >(grep -v "^WARNING: Location '.*' is ignored" >&2)
+  "$VENV/bin/python" -m pip --disable-pip-version-check install --progress-bar off "$@" \
+    2> >(grep -v "^WARNING: Location '.*' is ignored" >&2) \
+    | { grep --line-buffered -E "^(Collecting|  Downloading|Installing collected|Successfully)" \
+    | sed -u 's/^/  pip: /' || true; }  # grep finds nothing when all is in place; pipefail keeps pip's status
 }
 if [ "$("$VENV/bin/python" -c 'import torch; print(torch.__version__.split("+")[0])' 2>/dev/null)" != "$TORCH_VERSION" ]; then
+  echo "installing the CPU build of torch $TORCH_VERSION (about 200 MB to download; a minute or two)"
   pip_install "torch==$TORCH_VERSION" ${TORCH_INDEX:+--index-url "$TORCH_INDEX"}
 fi
 
@@ -94,6 +99,7 @@ stamp=$(cat "${inputs[@]}" | sha256sum | cut -c1-16)
 if [ "$(cat "$VENV/.kpbench-setup" 2>/dev/null)" != "$stamp" ] || ! "$VENV/bin/kpbench" --version >/dev/null 2>&1; then
   # The build backend comes from the lock too: no build isolation, which would take the newest
   # setuptools from the registry.
+  echo "installing kpbench and its dependencies (dm_control, MuJoCo, ONNX Runtime, rsl-rl, ...; about a minute)"
   pip_install "${constraints[@]}" setuptools
   pip_install "${constraints[@]}" --no-build-isolation -e ".[test]"
   echo "$stamp" > "$VENV/.kpbench-setup"

@@ -1,3 +1,5 @@
+import copy
+import pickle
 import warnings
 
 import numpy as np
@@ -139,3 +141,77 @@ def test_the_texture_option_must_be_an_integer(texture, make_env):
     assert env.reset(seed=0, options={"texture": np.int64(7)})[1]["texture"] == "train-007"
     with pytest.raises(InvalidArgumentError, match="reset options must be a dict"):
         env.reset(options="texture")
+
+
+def _eager_info(env) -> dict:
+    """The info the env had before it was computed on demand: every value made at once."""
+    keypoints_camera = env.robot.keypoints_camera()
+    return {
+        "keypoints_2d": env.robot.project(keypoints_camera),
+        "keypoints_3d": keypoints_camera.astype(np.float32),
+        "state": env.robot.state(),
+        "texture": env.texture,
+    }
+
+
+def _assert_same_info(info, expected) -> None:
+    assert list(info) == list(expected) and len(info) == len(expected)
+    for key, value in expected.items():
+        np.testing.assert_array_equal(info[key], value)
+        assert np.asarray(info[key]).dtype == np.asarray(value).dtype
+
+
+def test_info_computed_on_demand_holds_the_step_values_however_read(make_env):
+    env = make_env("cheetah-true-kp")
+    env.reset(seed=3)
+    reads = {
+        "getitem": lambda info: {key: info[key] for key in info},
+        "dict": dict,
+        "unpacking": lambda info: {**info},
+        "copy": copy.copy,
+        "deepcopy": copy.deepcopy,
+        "pickle": lambda info: pickle.loads(pickle.dumps(info)),
+        "items": lambda info: dict(info.items()),
+        "values": lambda info: dict(zip(info.keys(), info.values())),
+        "get": lambda info: {key: info.get(key) for key in info},
+        "method copy": lambda info: info.copy(),
+        "union": lambda info: info | {},
+    }
+    for name, read in reads.items():
+        *_, info = env.step(np.full(env.action_space.shape, 0.3))
+        expected = _eager_info(env)
+        env.step(np.zeros(env.action_space.shape))  # the physics moves on before the info is read
+        assert isinstance(info, dict), name
+        _assert_same_info(read(info), expected)
+        _assert_same_info(info, expected)
+    assert type(pickle.loads(pickle.dumps(info))) is dict
+    assert "keypoints_2d" in repr(info) and "object at" not in repr(info)
+
+
+def test_the_physics_step_matches_dm_control_and_raises_its_error(make_env):
+    from dm_control.rl.control import PhysicsError
+
+    env, twin = make_env("walker-joints"), make_env("walker-joints")
+    assert env._stepper.direct
+    env.reset(seed=5), twin.reset(seed=5)
+    for _ in range(5):
+        action = np.full(env.action_space.shape, 0.7)
+        env.step(action)
+        twin._task.before_step(action, twin.physics)
+        twin.physics.step(twin._substeps)  # dm_control's own Physics.step
+        np.testing.assert_array_equal(env.robot.state(), twin.robot.state())
+    env.physics.data.qvel[:] = np.inf  # diverged: MuJoCo warns, and dm_control raises
+    with pytest.raises(PhysicsError, match="Physics state is invalid"):
+        env.step(np.zeros(env.action_space.shape))
+
+
+def test_a_loop_that_never_reads_info_never_projects(make_env, monkeypatch):
+    env = make_env("cheetah-joints")
+    calls = []
+    project = env.robot.project
+    monkeypatch.setattr(env.robot, "project", lambda points: calls.append(1) or project(points))
+    env.reset(seed=0)
+    infos = [env.step(np.zeros(env.action_space.shape))[-1] for _ in range(3)]
+    assert calls == []
+    infos[0]["keypoints_2d"]
+    assert calls == [1]

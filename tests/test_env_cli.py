@@ -7,7 +7,7 @@ import numpy as np
 
 import kpbench
 import kpbench.env
-from kpbench import cli, media, registry
+from kpbench import bench, cli, media, registry
 
 
 def kpbench_cli(*args: str) -> subprocess.CompletedProcess:
@@ -105,3 +105,17 @@ def test_list_builds_no_env(monkeypatch, capsys):
     monkeypatch.setattr(kpbench.env.KeypointEnv, "__init__", refuse)
     assert cli.main(["list"]) == 0
     assert "walker-learned-kp-v2" in capsys.readouterr().out
+
+
+def test_bench_targets_prints_the_ratios_and_writes_json(tmp_path, capsys):
+    out = tmp_path / "targets.json"
+    args = ["bench", "env", "--targets", "--domains", "cheetah", "--loads", "idle", "--seconds", "0.1"]
+    assert cli.main([*args, "--json", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "dm_control Environment.step" in printed and "mjr_readPixels" in printed
+    rows = {r["loop"]: r for r in json.loads(out.read_text())["rows"]}
+    assert list(rows) == [bench.DM_STEP, bench.RENDER_FLOOR, "joints", "true-kp", "pixels", "learned-kp"]
+    assert rows["learned-kp"]["baseline"] == "pixels" and rows["pixels"]["target"] == 0.95
+    assert all(r["steps_per_s"] > 0 and r["load_average"] >= 0 for r in rows.values())
+    learned = rows["learned-kp"]
+    assert learned["vs_baseline"] == learned["steps_per_s"] / rows["pixels"]["steps_per_s"]

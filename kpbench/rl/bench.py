@@ -8,19 +8,14 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import io
-import subprocess
-import sys
 import time
-from collections.abc import Iterator
 
 from tqdm import tqdm
 
 from kpbench import timing
-from kpbench.errors import InvalidArgumentError
 from kpbench.rl import config as configs
 
-# "busy": another process spins on one core throughout, as a user's second job would.
-LOADS = ("idle", "busy")
+LOADS, load = timing.LOADS, timing.load  # shared with ``kpbench bench env --targets``
 
 
 @dataclasses.dataclass
@@ -41,20 +36,6 @@ class Row:
     def vs_env_only(self) -> float:
         """Training steps/s as a fraction of the env-only steps/s: the share the update leaves."""
         return self.train_steps_per_s / self.env_only_steps_per_s
-
-
-@contextlib.contextmanager
-def load(name: str) -> Iterator[None]:
-    """Runs the body under one of ``LOADS``."""
-    if name not in LOADS:
-        raise InvalidArgumentError(f"load {name!r} is not one of {LOADS}")
-    spinner = subprocess.Popen([sys.executable, "-c", "while True: pass"]) if name != "idle" else None
-    try:
-        yield
-    finally:
-        if spinner is not None:
-            spinner.kill()
-            spinner.wait()
 
 
 def measure(task_id: str, iterations: int, update_threads: int, load_name: str = "idle") -> Row:
