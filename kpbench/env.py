@@ -33,7 +33,7 @@ _PENDING = object()  # an info value not computed yet
 class StepInfo(dict):
     """The ``info`` of a reset or step: a dict whose ``keypoints_2d`` and ``keypoints_3d`` are
     made from the step's camera-frame keypoints when first read, so that a loop that never reads
-    them does not pay for the projection (a tenth of a cheetah step).
+    them does not pay for the projection (about 5% of a cheetah joints step).
 
     Every key is there from the start; any read of a value (``[]``, ``get``, ``items``,
     ``values``, ``copy``, ``{**info}``, ``==``, ``repr``, pickling) computes them first, from the
@@ -47,9 +47,9 @@ class StepInfo(dict):
         camera_frame = getattr(self, "_camera", None)  # unset on a StepInfo made elsewhere
         if camera_frame is not None:
             self._camera = None
-            if dict.__getitem__(self, "keypoints_2d") is _PENDING:
+            if dict.get(self, "keypoints_2d") is _PENDING:  # get: the key may have been deleted
                 dict.__setitem__(self, "keypoints_2d", self._project(camera_frame))
-            if dict.__getitem__(self, "keypoints_3d") is _PENDING:
+            if dict.get(self, "keypoints_3d") is _PENDING:
                 dict.__setitem__(self, "keypoints_3d", camera_frame.astype(np.float32))
         return self
 
@@ -93,7 +93,7 @@ class PhysicsStepper:
     """dm_control's ``Physics.step(n)`` without its Python wrapper: the same MuJoCo calls in the
     same order (legacy stepping: ``mj_step2``, ``n - 1`` more ``mj_step``, then ``mj_step1``, so
     positions and velocities stay up to date), and the same ``PhysicsError`` on a new MuJoCo
-    warning. The wrapper costs about 20 us a step, a fifth of a cheetah step (one substep).
+    warning. The wrapper cost 20 us of a 52 us cheetah physics step (one substep) here.
     A ``Physics`` that steps otherwise (not legacy, RK4, its own ``step``) keeps dm_control's."""
 
     def __init__(self, physics: engine.Physics, substeps: int) -> None:

@@ -185,6 +185,9 @@ def test_info_computed_on_demand_holds_the_step_values_however_read(make_env):
         _assert_same_info(read(info), expected)
         _assert_same_info(info, expected)
     assert type(pickle.loads(pickle.dumps(info))) is dict
+    del info["keypoints_3d"]
+    info["state"] = "replaced"
+    assert sorted(info.items())[0][0] == "keypoints_2d" and info["state"] == "replaced"
     assert "keypoints_2d" in repr(info) and "object at" not in repr(info)
 
 

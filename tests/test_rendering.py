@@ -35,6 +35,14 @@ def test_frames_are_fresh_rgb_arrays(make_env):
     assert first.max(axis=2).mean() > 10  # the stock look has a skybox and a floor
 
 
+def test_the_bare_render_floor_draws_the_frame_render_returns(make_env):
+    env = make_env("walker-pixels")
+    frame, _ = env.reset(seed=0)
+    env._renderer.render_bare(env._data)  # the floor of kpbench bench env --targets
+    np.testing.assert_array_equal(env._renderer._pixels[::-1], frame)
+    env.close()  # from the state render_bare leaves: the context still current
+
+
 def test_close_releases_the_context_and_rendering_reopens_it():
     env = kpbench.make("walker-pixels")
     frame, _ = env.reset(seed=0)
