@@ -41,14 +41,16 @@ class StepInfo(dict):
     pickle is a plain dict.
     """
 
-    __slots__ = ("_camera", "_project")
+    __slots__ = ("_camera", "_robot")
 
     def _resolved(self) -> StepInfo:
         camera_frame = getattr(self, "_camera", None)  # unset on a StepInfo made elsewhere
         if camera_frame is not None:
             self._camera = None
+            if isinstance(camera_frame, tuple):  # a Robot.keypoints_snapshot
+                camera_frame = self._robot.keypoints_camera_of(camera_frame)
             if dict.get(self, "keypoints_2d") is _PENDING:  # get: the key may have been deleted
-                dict.__setitem__(self, "keypoints_2d", self._project(camera_frame))
+                dict.__setitem__(self, "keypoints_2d", self._robot.project(camera_frame))
             if dict.get(self, "keypoints_3d") is _PENDING:
                 dict.__setitem__(self, "keypoints_3d", camera_frame.astype(np.float32))
         return self
@@ -194,6 +196,8 @@ class KeypointEnv(gym.Env):
         self.robot = Robot(domain, self._model, self._data, task.render)
         self._provider = provider(self.robot, self.task_spec, weights)
         self.observation_space = self._provider.space
+        self._reads_keypoints = self._provider.reads_keypoints
+        self._task_id = self.task_spec.id  # a property that builds the string: once, not per step
         self.action_space = spaces.Box(-1.0, 1.0, (self._model.nu,), np.float32)
         self._action_shape = self.action_space.shape
         self._renderer = Renderer(self._model, task.render, skybox=self._background.skybox)
@@ -252,7 +256,7 @@ class KeypointEnv(gym.Env):
         """``step`` without the observation (see ``reset_view``)."""
         if self._steps is None or self._steps >= self._episode_steps:
             raise RuntimeError(f"{self.task_spec.id}: call reset() before step() (the episode is over or not begun)")
-        action = check_action(action, self._action_shape, self.task_spec.id)
+        action = check_action(action, self._action_shape, self._task_id)
         self._task.before_step(action, self.physics)
         self._stepper.step()
         self._task.after_step(self.physics)
@@ -315,15 +319,18 @@ class KeypointEnv(gym.Env):
         """The ``info`` of the current state: true keypoints, physics state, texture id."""
         return self._info(self.robot.state(), self.robot.keypoints_camera())
 
-    def _info(self, state: np.ndarray, keypoints_camera: np.ndarray) -> StepInfo:
+    def _info(self, state: np.ndarray, keypoints_camera: np.ndarray | tuple) -> StepInfo:
+        """``keypoints_camera``: the (K, 3) keypoints, or a ``Robot.keypoints_snapshot`` of them."""
         info = StepInfo(keypoints_2d=_PENDING, keypoints_3d=_PENDING, state=state, texture=self._texture)
-        info._camera, info._project = keypoints_camera, self.robot.project
+        info._camera, info._robot = keypoints_camera, self.robot
         return info
 
     def _view(self) -> tuple[StepView, dict[str, Any]]:
         state = self.robot.state()
-        keypoints_camera = self.robot.keypoints_camera()
         self._frame = self._render_frame() if self._provider.needs_frame else None
+        if not self._reads_keypoints:  # joints: the keypoints only if info is read
+            return StepView(state, None, self._frame), self._info(state, self.robot.keypoints_snapshot())
+        keypoints_camera = self.robot.keypoints_camera()
         return StepView(state, keypoints_camera, self._frame), self._info(state, keypoints_camera)
 
 

@@ -136,6 +136,18 @@ class Robot:
         world = self._site_xpos[self._sites] if self._keypoint_xpos is None else self._keypoint_xpos
         return camera.to_camera_frame(world, self._cam_xpos, self._cam_xmat)
 
+    def keypoints_snapshot(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Copies of what ``keypoints_camera`` reads (world keypoints, camera position and
+        rotation), cheaper than computing it: ``keypoints_camera_of`` turns them into exactly
+        the keypoints ``keypoints_camera`` gives now, however the physics moved on since."""
+        world = self._site_xpos[self._sites] if self._keypoint_xpos is None else self._keypoint_xpos.copy()
+        return world, self._cam_xpos.copy(), self._cam_xmat.copy()
+
+    @staticmethod
+    def keypoints_camera_of(snapshot: tuple[np.ndarray, np.ndarray, np.ndarray]) -> np.ndarray:
+        """The (K, 3) camera-frame keypoints of a ``keypoints_snapshot``."""
+        return camera.to_camera_frame(*snapshot)
+
     def project(self, keypoints_camera: np.ndarray) -> np.ndarray:
         """(K, 3) camera-frame keypoints -> (K, 2) float32 pixel coordinates in the rendered frame."""
         return camera.project(keypoints_camera, self._intrinsic_t)

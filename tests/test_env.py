@@ -161,8 +161,9 @@ def _assert_same_info(info, expected) -> None:
         assert np.asarray(info[key]).dtype == np.asarray(value).dtype
 
 
-def test_info_computed_on_demand_holds_the_step_values_however_read(make_env):
-    env = make_env("cheetah-true-kp")
+@pytest.mark.parametrize("task_id", ["cheetah-true-kp", "walker-joints"])  # joints: from a keypoints snapshot
+def test_info_computed_on_demand_holds_the_step_values_however_read(task_id, make_env):
+    env = make_env(task_id)
     env.reset(seed=3)
     reads = {
         "getitem": lambda info: {key: info[key] for key in info},

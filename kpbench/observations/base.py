@@ -24,7 +24,7 @@ class StepView:
     and the frame, if the provider asked for one."""
 
     state: np.ndarray  # qpos, qvel, act: as in info["state"]
-    keypoints_camera: np.ndarray  # (K, 3)
+    keypoints_camera: np.ndarray | None  # (K, 3); None for a provider that does not read them
     frame: np.ndarray | None
 
 
@@ -39,6 +39,9 @@ class ObservationProvider(abc.ABC):
     name: ClassVar[str]
     needs_frame: ClassVar[bool] = False
     needs_weights: ClassVar[bool] = False
+    # False: the provider never reads ``StepView.keypoints_camera``, so the env leaves it None and
+    # computes the keypoints only if ``info`` is read (they cost a few us of a 100 us step).
+    reads_keypoints: ClassVar[bool] = True
 
     def __init__(self, robot: Robot, task: TaskSpec, weights: str | None = None) -> None:
         self.robot = robot

@@ -18,6 +18,7 @@ class Joints(ObservationProvider):
     """Joint positions (no ``rootx``) and all joint velocities: the study's "true joints"."""
 
     name = "joints"
+    reads_keypoints = False
 
     @classmethod
     def space_for(cls, task: TaskSpec, sizes: Sizes) -> spaces.Box:
