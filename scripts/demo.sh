@@ -21,7 +21,7 @@ run() {
   summary+=("$(printf '  %-58s %4ds' "[$part/$PARTS] $title" $((SECONDS - start)))")
 }
 
-run "set up .venv (first run: downloads and installs about 1 GB)" bash scripts/setup.sh
+run "set up .venv (the first run downloads and installs torch and the rest: minutes)" bash scripts/setup.sh
 run "list the tasks" .venv/bin/kpbench list
 run "render walker-true-kp, true keypoints (300 steps)" \
   .venv/bin/kpbench render walker-true-kp --out out/walker-true-kp.mp4 --steps 300 --overlay-keypoints
