@@ -38,7 +38,7 @@ if [ ${#pins[@]} -gt 0 ]; then
 fi
 "$KPBENCH_VENV/bin/python" -m pip --disable-pip-version-check list --format=freeze 2>/dev/null \
   | grep -iE '^(mujoco|dm.control|gymnasium|torch|rsl.rl.lib|onnxruntime|numpy)=='
-bash scripts/test.sh -q -p no:cacheprovider
+bash scripts/test.sh --all -q -p no:cacheprovider
 
 if [ "$check" = 1 ]; then
   echo "passed with ${pins[*]} on top of the newest allowed versions; the lock is unchanged"

@@ -1,4 +1,5 @@
-"""Shared test helpers. Tests mirror kpbench's modules; slow whole-episode checks walk every id."""
+"""Shared test helpers. Tests mirror kpbench's modules. The default tier builds and steps every
+id; whole episodes run there on ``EPISODE_IDS`` only, and on every id in the slow tier."""
 
 from __future__ import annotations
 
@@ -12,6 +13,19 @@ import kpbench
 from kpbench import datasets
 
 ALL_IDS = kpbench.list_tasks()
+# One id per observation, both domains, every background: a whole episode on these proves each
+# part once; the slow tier walks all 32.
+EPISODE_IDS = (
+    "cheetah-joints-v0",
+    "walker-true-kp-textured-v0",
+    "cheetah-pixels-textured-heldout-v0",
+    "walker-learned-kp-default-v2",
+)
+
+
+def thinned(ids, keep=EPISODE_IDS) -> list:
+    """``ids`` as parameters, those outside ``keep`` marked ``slow``."""
+    return [task_id if task_id in keep else pytest.param(task_id, marks=pytest.mark.slow) for task_id in ids]
 
 
 def random_actions(steps: int, seed: int = 0) -> np.ndarray:

@@ -7,7 +7,7 @@ from gymnasium.utils.env_checker import check_env
 import kpbench
 from kpbench.errors import InvalidActionError, InvalidArgumentError, UnknownTaskError
 
-from conftest import ALL_IDS, random_actions
+from conftest import ALL_IDS, random_actions, thinned
 
 DIMS = {
     ("cheetah", "joints"): (17,),
@@ -21,9 +21,18 @@ DIMS = {
 }
 
 
-@pytest.mark.parametrize("task_id", ALL_IDS)
-def test_gymnasium_check_env(task_id, make_env):
-    env = make_env(task_id)
+@pytest.fixture(scope="module")
+def built_env(task_id):
+    """One env per id, shared by the tests that only build, reset and step it (pytest runs them
+    id by id, so one is alive at a time)."""
+    env = kpbench.make(task_id)
+    yield env
+    env.close()
+
+
+@pytest.mark.parametrize("task_id", ALL_IDS, scope="module")
+def test_gymnasium_check_env(task_id, built_env):
+    env = built_env
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         # Unbounded Box observations are what MuJoCo envs have; Gymnasium warns about them.
@@ -32,9 +41,9 @@ def test_gymnasium_check_env(task_id, make_env):
         check_env(env, skip_render_check=False)
 
 
-@pytest.mark.parametrize("task_id", ALL_IDS)
-def test_spaces_and_dimensions(task_id, make_env):
-    env = make_env(task_id)
+@pytest.mark.parametrize("task_id", ALL_IDS, scope="module")
+def test_spaces_and_dimensions(task_id, built_env):
+    env = built_env
     task = kpbench.spec(task_id)
     assert env.observation_space.shape == DIMS[(task.domain, task.observation)]
     assert env.action_space.shape == (6,) and env.action_space.dtype == np.float32
@@ -45,7 +54,7 @@ def test_spaces_and_dimensions(task_id, make_env):
     assert info["keypoints_2d"].shape == (k, 2) and info["keypoints_3d"].shape == (k, 3)
 
 
-@pytest.mark.parametrize("task_id", ALL_IDS)
+@pytest.mark.parametrize("task_id", thinned(ALL_IDS))
 def test_full_episode_is_deterministic(task_id, make_env):
     """Two instances, one seed, one action sequence: identical observations, rewards and frames
     over a whole 1000-step episode, which ends truncated, never terminated."""

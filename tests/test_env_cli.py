@@ -1,6 +1,4 @@
 import json
-import subprocess
-import sys
 
 import cv2
 import numpy as np
@@ -8,10 +6,6 @@ import numpy as np
 import kpbench
 import kpbench.env
 from kpbench import cli, media, registry
-
-
-def kpbench_cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "kpbench.cli", *args], capture_output=True, text=True, timeout=300)
 
 
 def test_list_shows_every_task(capsys):
@@ -56,24 +50,12 @@ def test_render_png_and_mp4(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["episode.mp4", "frame.png"]  # no temporary left
 
 
-def test_bench_writes_a_table_and_json(tmp_path):
+def test_bench_writes_a_table_and_json(tmp_path, capsys):
     out = tmp_path / "bench.json"
-    result = kpbench_cli(
-        "bench",
-        "env",
-        "--seconds",
-        "0.2",
-        "--domains",
-        "cheetah",
-        "--observations",
-        "pixels",
-        "--backgrounds",
-        "black",
-        "--json",
-        str(out),
-    )
-    assert result.returncode == 0, result.stderr
-    assert "dm_control + physics.render" in result.stdout and "async x2" in result.stdout
+    options = ["--seconds", "0.2", "--domains", "cheetah", "--observations", "pixels", "--backgrounds", "black"]
+    assert cli.main(["bench", "env", *options, "--json", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "dm_control + physics.render" in printed and "async x2" in printed
     rows = json.loads(out.read_text())["rows"]
     assert {(r["config"], r["mode"]) for r in rows} == {
         ("dm_control", "single"),

@@ -11,6 +11,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(600)
 def test_wheel_installs_and_makes_a_task_outside_the_checkout(tmp_path):
     wheels = tmp_path / "wheels"

@@ -1,6 +1,4 @@
 import json
-import subprocess
-import sys
 
 import pytest
 
@@ -8,12 +6,6 @@ from kpbench import cli, datasets
 from kpbench.datasets import DatasetError
 
 DATA_COMMANDS = ["collect", "list", "get", "verify", "export", "publish", "bench"]
-
-
-def kpbench_cli(*args, env=None):
-    return subprocess.run(
-        [sys.executable, "-m", "kpbench.cli", *args], capture_output=True, text=True, timeout=300, env=env
-    )
 
 
 @pytest.mark.parametrize("command", [[], *([c] for c in DATA_COMMANDS)])
@@ -64,10 +56,10 @@ def test_collect_verify_publish_get(tmp_path, small_dataset, capsys):
     assert capsys.readouterr().out.strip().endswith("tiny-v0.h5")
 
 
-def test_get_without_a_url_says_how_to_generate():
-    result = kpbench_cli("data", "get", "walker-black-10k-v0")
-    assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1
-    assert "kpbench data get walker-black-10k-v0 --generate" in result.stderr
+def test_get_without_a_url_says_how_to_generate(capsys):
+    assert cli.main(["data", "get", "walker-black-10k-v0"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "kpbench data get walker-black-10k-v0 --generate" in err
 
 
 def test_loading_a_dataset_not_in_the_cache_names_the_command_that_gets_it(monkeypatch):

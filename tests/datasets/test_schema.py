@@ -71,16 +71,11 @@ def test_not_a_kpbench_file(tmp_path):
         datasets.load(path, kind="numpy")
 
 
-def test_cli_errors_are_one_line_and_exit_2(dataset_copy):
+def test_cli_errors_are_one_line_and_exit_2(dataset_copy, capsys):
     dataset_copy.write_bytes(dataset_copy.read_bytes()[:1000])
-    result = subprocess.run(
-        [sys.executable, "-m", "kpbench.cli", "data", "verify", str(dataset_copy)],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1
-    assert "not a complete HDF5 file" in result.stderr and "Traceback" not in result.stderr
+    assert cli.main(["data", "verify", str(dataset_copy)]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "not a complete HDF5 file" in err and "Traceback" not in err
 
 
 def test_the_field_table_is_schema_version_1():
@@ -263,10 +258,11 @@ def test_a_malformed_file_is_one_dataset_error_that_names_it(tmp_path, damage, m
         assert str(caught.value).startswith(f"{path}: ") and "\n" not in str(caught.value)
 
 
-def test_a_flipped_byte_of_a_file_s_metadata_is_a_dataset_error_or_changes_nothing(tmp_path):
+@pytest.mark.parametrize("flips", [40, pytest.param(300, marks=pytest.mark.slow)])
+def test_a_flipped_byte_of_a_file_s_metadata_is_a_dataset_error_or_changes_nothing(tmp_path, flips):
     """h5py raised OSError, KeyError, RuntimeError or AttributeError from deep in its metadata,
-    naming no file: each of 300 flips outside the frames now gives one DatasetError naming the
-    file, or a file that still verifies and reads the same."""
+    naming no file: each of ``flips`` flips outside the frames (spread evenly over them) now gives
+    one DatasetError naming the file, or a file that still verifies and reads the same."""
     original = tmp_path / "original.h5"
     arrays = write_synthetic(original, OTHER_SIZE)
     data = original.read_bytes()
@@ -280,7 +276,7 @@ def test_a_flipped_byte_of_a_file_s_metadata_is_a_dataset_error_or_changes_nothi
     no_catalogue.write_text(json.dumps({"datasets": []}))
     path = tmp_path / "flipped.h5"
     positions = np.flatnonzero(metadata)
-    for position in positions[:: len(positions) // 300]:
+    for position in positions[:: len(positions) // flips]:
         flipped = bytearray(data)
         flipped[position] ^= 0x10
         path.write_bytes(flipped)

@@ -93,6 +93,7 @@ def test_bad_config_values_and_workers_fail_before_any_folder_is_made(tmp_path):
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow
 def test_ray_sweep_on_a_real_local_instance_gathers_runs_into_the_same_layout(tmp_path):
     pytest.importorskip("ray", reason="Ray is the optional extra kpbench[ray]; scripts/setup.sh installs it")
     trained = sweep(["cheetah-joints"], [0, 1], TINY_STEPS, tmp_path, ray_address="local", overrides=TINY)

@@ -22,6 +22,7 @@ def _chromium(*args, timeout=120):
     return subprocess.run(command, capture_output=True, text=True, timeout=timeout)
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(CHROMIUM is None, reason="needs Debian's chromium (scripts/setup.sh installs it as root)")
 def test_the_page_opens_in_headless_chromium_and_its_screenshot_shows_the_table(write, reference, tmp_path):
     reference("a.json", submission("Alpha"))

@@ -87,6 +87,7 @@ def test_a_missing_policy_file_fails_verification_with_its_reason(write):
     assert status.startswith("failed: seed 0: ") and "no such policy file" in status
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("model", "reason"),
     [
@@ -103,6 +104,7 @@ def test_a_hostile_policy_fails_its_result_with_the_reason(write, tmp_path, mode
     assert "\n" not in status and len(details) == 1  # one line; the other seeds were not run
 
 
+@pytest.mark.slow
 def test_a_policy_that_never_finishes_is_stopped_at_the_time_limit(write, tmp_path):
     ship(tmp_path, "policy.onnx", onnx_models.endless_loop())
     (loaded,), _ = board.load([write("h.json", _with_policies("H", [1.0, 2.0, 3.0]))])
