@@ -13,13 +13,13 @@ import kpbench
 from kpbench import datasets
 
 ALL_IDS = kpbench.list_tasks()
-# One id per observation, both domains, every background: a whole episode on these proves each
-# part once; the slow tier walks all 32.
+# One id per observation, both domains, every background, the cheaper domain where a frame is
+# rendered and detected: a whole episode on these proves each part once; the slow tier walks all 32.
 EPISODE_IDS = (
-    "cheetah-joints-v0",
+    "cheetah-learned-kp-v2",
+    "walker-pixels-default-v0",
     "walker-true-kp-textured-v0",
-    "cheetah-pixels-textured-heldout-v0",
-    "walker-learned-kp-default-v2",
+    "cheetah-joints-textured-heldout-v0",
 )
 
 

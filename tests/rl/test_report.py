@@ -97,7 +97,8 @@ def test_a_confidence_run_sees_the_confidences_and_is_its_own_row(tiny_run, tmp_
     from .conftest import TINY
 
     folder = tmp_path / "sweep" / "cheetah-learned-kp" / "seed0"
-    tiny = {**TINY, "env": {"num_envs": 2, "vectorization": "sync"}}
+    # one evaluation episode: each learned-kp episode renders and detects 1,000 frames
+    tiny = {**TINY, "env": {"num_envs": 2, "vectorization": "sync"}, "evaluation": {"every_steps": 32, "episodes": 1}}
     result = train(
         "cheetah-learned-kp", 32, 0, folder, config_dir() / "learned-kp-confidence.toml", tiny, progress=False
     )
