@@ -217,6 +217,7 @@ def _children(pid: int) -> list[int]:
     return [int(child) for child in children.read_text().split()] if children.exists() else []
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="finds the workers in /proc")
 def test_the_bench_command_exits_2_when_a_worker_is_killed():
     command = [sys.executable, "-m", "kpbench.cli", "bench", "env", "--domains", "cheetah"]

@@ -48,6 +48,7 @@ def test_the_cli_reference_has_every_command(site):
         assert f"## `kpbench {name}`" in page
 
 
+@pytest.mark.slow  # a second whole build; the default tier builds the site once, with -W
 def test_a_broken_internal_link_fails_the_build(tmp_path):
     """The check that keeps the links honest is real: a page linking to a missing page fails."""
     import shutil

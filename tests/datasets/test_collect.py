@@ -96,6 +96,7 @@ def _running(pid: int) -> bool:
         return False
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads processes from /proc")
 def test_sigkill_ends_the_workers_and_a_later_collection_to_another_path_cleans_up(tmp_path):
     """The workers outlived a SIGKILLed collection by 15-20 s, writing shards (their parent, the

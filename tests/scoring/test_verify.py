@@ -68,6 +68,7 @@ def test_each_result_is_verified_on_its_own_and_only_an_honest_one_is_marked(wri
     assert sorted(files) == ["broken.json", "honest.json", "tampered.json", "without.json"]  # stale marks gone
 
 
+@pytest.mark.slow
 def test_a_claim_of_880_on_walker_joints_seed_4_s_policy_is_refused(write, tmp_path):
     # the reference policy falls in about half its episodes: 10 re-run episodes averaged 442, and
     # the old tolerance (3 x 329 x sqrt(2 / 10) = 441) took the claim
