@@ -113,6 +113,7 @@ def test_cross_background_distillation_moves_textured_keypoints_to_the_black_tea
     assert training["teacher"]["sha256"] == training["init"]["sha256"] == weights.weights_sha256(teacher_folder)
 
 
+@pytest.mark.slow  # two 100-step trainings beside a teacher; the default tier distils from one
 def test_equivariance_with_a_teacher_teaches_the_teacher_s_keypoints_in_any_orientation(small_dataset, tmp_path):
     from kpbench.datasets import rerender
     from kpbench.datasets.reader import KeypointFrames
