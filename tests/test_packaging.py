@@ -17,6 +17,7 @@ import kpbench
 ROOT = Path(__file__).resolve().parents[1]
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(600)
 def test_wheel_installs_and_makes_a_task_outside_the_checkout(tmp_path):
     wheels = tmp_path / "wheels"
