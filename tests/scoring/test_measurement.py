@@ -103,6 +103,7 @@ def test_a_policy_that_cannot_run_is_recorded_with_its_reason_and_ranks_nowhere(
     assert not scored.tracks and scored.unmeasured[0].reason.startswith("seed 0: its policy could not be measured")
 
 
+@pytest.mark.slow  # real workers crashing; tests/scoring/test_sandbox.py proves the one-line reason by default
 @pytest.mark.parametrize(
     ("model", "reason"),
     [
@@ -118,6 +119,7 @@ def test_a_hostile_policy_fails_its_measurement_with_the_reason(model, reason):
     assert "\n" not in str(error.value)
 
 
+@pytest.mark.slow  # waits out a real time limit
 def test_a_policy_that_never_finishes_is_stopped_at_the_time_limit():
     limits = sandbox.Limits(startup_seconds=10, seconds_per_episode=1, memory_bytes=4 << 30)
     run = measurement.sandboxed(TASK, onnx_models.endless_loop(), limits)
