@@ -41,7 +41,7 @@ from tqdm import tqdm
 from kpbench import registry, software, timing
 from kpbench.errors import KpbenchError
 from kpbench.evaluation import EVALUATION_SEED, MAX_TRAINING_SEED, TRAINING_SEED_STRIDE, run_episodes, summary
-from kpbench.fileio import atomic_path, file_sha256, load_torch_state, write_json_atomic
+from kpbench.fileio import atomic_path, file_sha256, load_torch_state, room_checked, write_json_atomic
 from kpbench.rl import config as configs
 from kpbench.rl import runfolder
 from kpbench.rl.policy import export_onnx
@@ -125,12 +125,26 @@ def train(
         _reopen(out, there.run.env_steps, log, env_steps)
     out.mkdir(parents=True, exist_ok=True)
     try:
-        return _train(config, steps, seed, out, iterations, progress, log)
+        # a full disk or a file-size limit anywhere in the run (rsl-rl's logs and checkpoints
+        # included) is one line naming the folder; what was written before stays resumable
+        with room_checked(out, needed=lambda: 2 * _folder_bytes(out) + RUN_HEADROOM):
+            return _train(config, steps, seed, out, iterations, progress, log)
     except KeyboardInterrupt:
         kept = None
         if (out / CHECKPOINT).is_file():
             kept = int(load_torch_state(out / CHECKPOINT, KpbenchError)["iterations"]) * per_update
         raise Interrupted(out, kept, env_steps) from None
+
+
+RUN_HEADROOM = 16 << 20  # a short run's logs, checkpoints and policies: a few MB
+
+
+def _folder_bytes(folder: Path) -> int:
+    """The bytes of the files under ``folder`` (0 where it cannot be read)."""
+    try:
+        return sum(f.stat().st_size for f in folder.rglob("*") if f.is_file())
+    except OSError:
+        return 0
 
 
 def _holds_anything(out: Path) -> bool:

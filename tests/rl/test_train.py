@@ -144,3 +144,19 @@ def test_a_run_on_a_textured_task_is_also_evaluated_on_its_held_out_twin(tmp_pat
     # joints do not see the background: on held-out textures the policy acts exactly as on textured
     assert heldout["returns"] == result["final"]["returns"]
     assert "heldout" not in train("cheetah-joints", 32, 0, tmp_path / "black", overrides=TINY, progress=False)
+
+
+def test_a_file_size_limit_during_training_is_one_line_naming_the_folder(tmp_path):
+    """A full disk or ``ulimit -f`` hit anywhere in a run (rsl-rl's own logs included) ends with
+    one line naming the run folder and the space needed, and exit status 2."""
+    import subprocess
+    import sys
+
+    overrides = " ".join(f"--set {group}.{k}={v}" for group, values in TINY.items() for k, v in values.items())
+    run = tmp_path / "run"
+    command = f"ulimit -f 100; {sys.executable} -m kpbench.cli train cheetah-joints --steps 64 --out {run} {overrides}"
+    done = subprocess.run(["bash", "-c", command], capture_output=True, text=True, timeout=600)
+    lines = [line for line in done.stderr.splitlines() if "error" in line.lower()]
+    assert done.returncode == 2, done.stderr[-2000:]
+    assert len(lines) == 1 and str(run) in lines[0] and "file size limit" in lines[0]
+    assert "Traceback" not in done.stderr
