@@ -68,6 +68,26 @@ def test_a_policy_runs_from_bytes_and_checks_its_task():
         policy.check_task("walker-joints-v0", 18)
 
 
+@pytest.mark.parametrize(
+    ("task", "refused"),
+    [
+        ("walker-joints-v0", True),  # another robot, though its 17 joint values fit
+        ("cheetah-true-kp-v0", True),  # another observation
+        ("cheetah-joints-textured-heldout-v0", False),  # another background: the generalization track
+        ("cheetah-joints-v0", False),
+    ],
+)
+def test_a_policy_trained_on_another_robot_or_observation_is_refused_however_well_it_fits(task, refused):
+    model = linear()
+    helper.set_model_props(model, {"kpbench": '{"task": {"id": "cheetah-joints-v0"}}'})
+    policy = OnnxPolicy(model.SerializeToString(), name="p.onnx")
+    if refused:
+        with pytest.raises(PolicyError, match=r"p.onnx: trained on cheetah-joints-v0 .*evaluate it on cheetah-joints"):
+            policy.check_task(task, OBSERVATIONS)
+    else:
+        policy.check_task(task, OBSERVATIONS)
+
+
 def _loop_with(body_nodes, initializers=()) -> onnx.ModelProto:
     """A model whose actions pass through a Loop whose body holds ``body_nodes`` (a subgraph)."""
     body = helper.make_graph(

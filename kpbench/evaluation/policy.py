@@ -81,7 +81,25 @@ class OnnxPolicy:
         return task.get("id") if isinstance(task, dict) and isinstance(task.get("id"), str) else None
 
     def check_task(self, task_id: str, observation_dims: int) -> None:
-        """Refuses a policy whose input does not fit the task's observations."""
+        """Refuses a policy whose input does not fit the task's observations, or whose metadata
+        says it was trained on another robot or another observation: a cheetah's joints policy
+        takes a walker's 17 joint values too, and would run on them without a word. Another
+        background or version of the same robot and observation is what the generalization
+        track evaluates, and passes."""
+        trained = self.trained_on
+        if trained is not None:
+            from kpbench import registry
+            from kpbench.errors import UnknownTaskError
+
+            try:
+                mine, theirs = registry.spec(trained), registry.spec(task_id)
+            except UnknownTaskError:  # a task this kpbench does not know: the sizes decide below
+                mine = theirs = None
+            if mine is not None and (mine.domain, mine.observation) != (theirs.domain, theirs.observation):
+                raise PolicyError(
+                    f"{self.name}: trained on {trained} ({mine.domain}, {mine.observation}), not on "
+                    f"{theirs.domain}'s {theirs.observation}; evaluate it on {mine.domain}-{mine.observation}"
+                )
         if isinstance(self.observation_dims, int) and self.observation_dims != observation_dims:
             trained = self.trained_on or "another task"
             task = self.metadata.get("task")
