@@ -74,6 +74,9 @@ class AlignedEnv(gym.Env):
             )
             for spec in specs
         }
+        # the base env skips the keypoint projection when its own provider never reads it
+        # (joints); here another member may
+        self.base._reads_keypoints = any(p.reads_keypoints for p in self.providers.values())
         self.observation_space = spaces.Dict({key: p.space for key, p in self.providers.items()})
         self.action_space = self.base.action_space
         self.spec = env_spec(self.task_ids)

@@ -70,3 +70,19 @@ def test_unknown_observations_and_backgrounds_are_named():
         aligned.member_ids("walker", observations=["joints", "depth"])
     with pytest.raises(UnknownTaskError):
         aligned.member_ids("walker", background="purple")
+
+
+def test_joints_first_still_gives_true_keypoints_to_a_member_that_reads_them():
+    """The joints env skips the keypoint projection it never reads; an aligned env whose base is
+    joints must still project them for its true-kp member (this once gave None)."""
+    env = aligned.AlignedEnv(["walker-joints", "walker-true-kp"], render_mode=None)
+    try:
+        observation, _ = env.reset(seed=0)
+        observation, *_ = env.step(np.zeros(env.action_space.shape, dtype=np.float32))
+        alone = kpbench.make("walker-true-kp", render_mode=None)
+        alone.reset(seed=0)
+        expected, *_ = alone.step(np.zeros(alone.action_space.shape, dtype=np.float32))
+        alone.close()
+        np.testing.assert_array_equal(observation["true_kp"], expected)
+    finally:
+        env.close()
