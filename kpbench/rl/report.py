@@ -172,8 +172,19 @@ def plot(grouped: dict[tuple[str, str, str], list[dict]], path: str | os.PathLik
     observation family (columns), the mean over seeds with a ±1 std band, on black and, where
     trained there, on ``textured`` backgrounds, whose final policies' held-out-texture return is a
     marker with a ±1 std bar; every panel but joints' has the black joints curve (dashed) that the
-    study compares with, and the confidence panels the plain learned-kp curve (dotted) too. Returns
-    each panel's title and legend labels."""
+    study compares with, and the confidence panels the plain learned-kp curve (dotted) too. Each
+    legend sits below its panel, never over a curve. Returns each panel's title and legend labels."""
+    import matplotlib.pyplot as plt
+
+    figure, legends = figure_of(grouped)
+    with atomic_path(path) as temporary:
+        figure.savefig(temporary, dpi=110)
+    plt.close(figure)
+    return legends
+
+
+def figure_of(grouped: dict[tuple[str, str, str], list[dict]]):
+    """The learning-curve figure that ``plot`` writes, and each panel's title and legend labels."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -185,7 +196,12 @@ def plot(grouped: dict[tuple[str, str, str], list[dict]], path: str | os.PathLik
     families = [o for o in OBSERVATIONS if any((d, o, b) in grouped for d in domains for b in backgrounds)]
     families = families or ["joints"]
     figure, axes = plt.subplots(
-        len(domains), len(families), figsize=(3.6 * len(families), 6.4), sharey="row", squeeze=False
+        len(domains),
+        len(families),
+        figsize=(3.6 * len(families), 9.0),
+        sharey="row",
+        squeeze=False,
+        layout="constrained",
     )
     for row, domain in enumerate(domains):
         for column, observation in enumerate(families):
@@ -203,21 +219,16 @@ def plot(grouped: dict[tuple[str, str, str], list[dict]], path: str | os.PathLik
             axis.set_title(f"{domain} ({'run' if domain == 'cheetah' else 'walk'}): {observation}", fontsize=10)
             axis.grid(alpha=0.3)
             legends[axis.get_title()] = axis.get_legend_handles_labels()[1]
-            if legends[axis.get_title()]:  # a panel with no runs yet stays empty
-                axis.legend(loc="upper left", fontsize=8)
-            if row == len(domains) - 1:
-                axis.set_xlabel("env steps (millions)")
+            if legends[axis.get_title()]:  # a panel with no runs yet stays empty; below it, off the curves
+                axis.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), fontsize=8, frameon=False)
+            axis.set_xlabel("env steps (millions)")
         axes[row][0].set_ylabel("evaluation return")
     figure.suptitle(
         "kpbench reference PPO (rsl-rl, the study's Table 1), black and textured backgrounds: mean ± std "
         "over seeds (10 deterministic episodes each); marker: the textured runs on held-out textures",
         fontsize=10,
     )
-    figure.tight_layout()
-    with atomic_path(path) as temporary:
-        figure.savefig(temporary, dpi=110)
-    plt.close(figure)
-    return legends
+    return figure, legends
 
 
 def _plot_runs(axis, runs: list[dict]) -> None:

@@ -215,6 +215,12 @@ def _save(figure, path: Path) -> str:
 PLOT_STYLE = {"svg.hashsalt": "kpbench", "text.parse_math": False, "text.usetex": False}
 
 
+# Which way each interval plot's metric improves, and what its axis measures: the optimality gap
+# is how far scores fall short of 100, so it is the one where lower is better.
+METRIC_DIRECTION = {"IQM": "higher", "mean": "higher", "median": "higher", "optimality gap": "lower"}
+METRIC_AXIS = {"optimality gap": "normalized points below 100"}
+
+
 def plots(board: Board, folder: Path) -> dict[str, list[str]]:
     """Per track: interval estimates (a panel per metric) and per-task scores; returns SVGs."""
     import matplotlib
@@ -227,23 +233,40 @@ def plots(board: Board, folder: Path) -> dict[str, list[str]]:
 
 
 def _track_plots(plt, track: Track, entries: list[Entry], folder: Path) -> list[str]:
+    svgs = []
+    for name, figure in (
+        ("intervals", interval_figure(plt, track, entries)),
+        ("tasks", task_figure(plt, track, entries)),
+    ):
+        svgs.append(_save(figure, folder / f"{track.slug}-{name}"))
+        plt.close(figure)
+    return svgs
+
+
+def interval_figure(plt, track: Track, entries: list[Entry]):
+    """A panel per metric: each entry's 95% interval (bar) and point estimate (tick); every
+    title says which way is better (the optimality gap is the one where lower is)."""
     names = [e.submission.method for e in entries][::-1]
-    figure, axes = plt.subplots(1, len(METRICS), figsize=(3.2 * len(METRICS), 0.5 * len(entries) + 1.6))
+    figure, axes = plt.subplots(1, len(METRICS), figsize=(3.2 * len(METRICS), 0.5 * len(entries) + 1.9))
     for axis, metric in zip(axes, METRICS):
         values = np.array([e.metrics[metric] for e in entries][::-1])
         axis.hlines(range(len(entries)), values[:, 1], values[:, 2], linewidth=6, alpha=0.5)
         axis.plot(values[:, 0], range(len(entries)), "k|", markersize=12)
-        axis.set_title(metric)
+        axis.set_title(f"{metric}\n({METRIC_DIRECTION[metric]} is better)")
         axis.set_yticks(range(len(entries)), names if axis is axes[0] else [""] * len(entries))
-        axis.set_xlabel("normalized score")
+        axis.set_xlabel(METRIC_AXIS.get(metric, "normalized score"))
         axis.grid(axis="x", alpha=0.3)
-    figure.suptitle(f"{track.name}: 95% stratified-bootstrap intervals")
+    axes[0].set_ylabel("method")
+    figure.suptitle(f"{track.name}: 95% stratified-bootstrap intervals (bar) and point estimates (tick)")
     figure.tight_layout()
-    interval_svg = _save(figure, folder / f"{track.slug}-intervals")
-    plt.close(figure)
+    return figure
 
+
+def task_figure(plt, track: Track, entries: list[Entry]):
+    """Each entry's per-task mean (bar) and seeds (dots), its legend beside the axes, never over
+    a bar or a dot."""
     tasks = sorted({t for e in entries for t in e.scores})
-    figure, axis = plt.subplots(figsize=(1.8 * len(tasks) + 3, 3.2))
+    figure, axis = plt.subplots(figsize=(1.8 * len(tasks) + 5, 3.4))
     width = 0.8 / len(entries)
     handles = []  # one bar per entry, passed to the legend: it would drop labels starting with "_"
     for i, entry in enumerate(entries):
@@ -256,14 +279,21 @@ def _track_plots(plt, track: Track, entries: list[Entry], folder: Path) -> list[
                 axis.plot(np.full(len(scores), x), scores, "k.", markersize=4)
         handles.append(bars[0])
     axis.set_xticks(range(len(tasks)), [t.rsplit("-v", 1)[0] for t in tasks])
-    axis.set_ylabel("normalized score (bars: mean, dots: seeds)")
+    axis.set_xlabel("task")
+    axis.set_ylabel("normalized score\n(higher is better)")
     axis.set_ylim(0, 100)
-    axis.legend(handles, [e.submission.method for e in entries], fontsize=8)
+    axis.legend(
+        handles,
+        [e.submission.method for e in entries],
+        fontsize=8,
+        loc="upper left",
+        bbox_to_anchor=(1.02, 1),
+        title="bars: mean, dots: seeds",
+        title_fontsize=8,
+    )
     axis.set_title(f"{track.name}: per-task scores")
     figure.tight_layout()
-    task_svg = _save(figure, folder / f"{track.slug}-tasks")
-    plt.close(figure)
-    return [interval_svg, task_svg]
+    return figure
 
 
 PAGE_STYLE = """body{font-family:system-ui,sans-serif;margin:2em;color:#222;max-width:1400px}

@@ -5,7 +5,7 @@ import pytest
 
 from kpbench.cli import main
 from kpbench.fileio import file_sha256
-from kpbench.rl.report import PolicyMismatchError, collect, load_results, plot, report
+from kpbench.rl.report import PolicyMismatchError, collect, figure_of, load_results, plot, report
 
 
 def test_collect_copies_finished_runs_and_report_plots_and_tabulates_them(tiny_run, tmp_path):
@@ -162,3 +162,23 @@ def test_textured_runs_are_drawn_beside_black_ones_with_their_held_out_return(ti
         assert labels[:2] == ["cheetah-joints-v0 (1 seeds)", f"cheetah-joints-textured-v0 ({seed + 1} seeds)"]
         assert ("held-out textures" in labels[-1]) == (seed == 0)
         assert legends["walker (walk): joints"] == []
+
+
+def test_no_legend_covers_a_panel_s_curves(tiny_run, tmp_path):
+    import matplotlib.pyplot as plt
+
+    _, result = tiny_run
+    results = tmp_path / "results"
+    results.mkdir()
+    (results / "cheetah-joints-v0-seed0.json").write_text(json.dumps(result))
+    true_kp = {**result["task"], "id": "cheetah-true-kp-v0", "observation": "true-kp"}
+    (results / "cheetah-true-kp-v0-seed0.json").write_text(json.dumps({**result, "task": true_kp}))
+    figure, _ = figure_of(load_results(results))
+    figure.canvas.draw()
+    renderer = figure.canvas.get_renderer()
+    drawn = [axis for axis in figure.axes if axis.get_legend() is not None]
+    assert len(drawn) == 2  # cheetah's joints and true-kp panels; walker's stay empty
+    for axis in drawn:
+        legend = axis.get_legend().get_window_extent(renderer)
+        assert not any(legend.overlaps(other.get_window_extent(renderer)) for other in figure.axes)
+    plt.close(figure)

@@ -12,7 +12,7 @@ from kpbench.cli import main
 from kpbench.scoring import board, measurement, render
 from kpbench.scoring.render import COLUMNS
 
-from .conftest import submission
+from .conftest import load, submission
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 
@@ -85,3 +85,24 @@ def test_method_names_are_drawn_as_plain_text_in_the_plots(measured, tmp_path):
     dollar = get_font(findfont("DejaVu Sans")).get_char_index(ord("$"))
     assert f'id="DejaVuSans-{dollar:x}"' in intervals  # "$" drawn as a glyph, not read as math
     assert all(f"<!-- {name} -->" in tasks for name in (r"$\alert{x}$", "$x^2$", "_hidden"))
+
+
+def test_every_interval_panel_says_which_way_is_better_and_the_legend_covers_no_bar(measured, tmp_path):
+    import matplotlib.pyplot as plt
+
+    first = measured("a.json", submission("first method"), is_reference=True)
+    second = measured("b.json", submission("second method"))
+    accepted, _ = load(first, second)
+    scored = board.score(accepted, measurement.load(tmp_path), reps=20)
+    track, entries = next(iter(scored.tracks.items()))
+    figure = render.interval_figure(plt, track, entries)
+    titles = {axis.get_title() for axis in figure.axes}
+    assert "optimality gap\n(lower is better)" in titles and "IQM\n(higher is better)" in titles
+    assert all(axis.get_xlabel() for axis in figure.axes) and figure.axes[0].get_ylabel() == "method"
+    plt.close(figure)
+    figure = render.task_figure(plt, track, entries)
+    figure.canvas.draw()
+    (axis,) = figure.axes
+    legend = axis.get_legend().get_window_extent()
+    assert not legend.overlaps(axis.get_window_extent()) and axis.get_xlabel() == "task"
+    plt.close(figure)
