@@ -52,6 +52,16 @@ def _info(args: argparse.Namespace) -> None:
     print(json.dumps(described, indent=2, default=str))
 
 
+# ``render --policy reference``: per robot, the shipped joints policy (a file of the catalogue's
+# standard datasets, shipped as package data) with the best final return in baselines/RESULTS.md,
+# walker-joints-v0-seed3 (919) and cheetah-joints-v0-seed0 (514): a robot that walks or runs.
+REFERENCE = "reference"
+REFERENCE_POLICIES = {
+    "cheetah": "dc395c2bfb5efc10bbf3c23996352f3faf651a12b84eb857db5097e9b001c40a",
+    "walker": "0ddeb8db228db7db20f9c278e4eca0589d4d06f6e291ed25caabea2c0cc9ef24",
+}
+
+
 def _render(args: argparse.Namespace) -> None:
     from kpbench import media, rollout
 
@@ -63,13 +73,53 @@ def _render(args: argparse.Namespace) -> None:
     video = out.suffix.lower() in VIDEO_SUFFIXES
     picture = rollout.with_keypoints(args.scale, args.overlay_keypoints)
     progress = args.steps >= 50
-    episode = rollout.random_rollout(args.id, args.steps, args.seed, picture, every_step=video, progress=progress)
+    shown = dict(picture=picture, every_step=video, progress=progress)
+    if args.policy is None:
+        episode = rollout.random_rollout(args.id, args.steps, args.seed, **shown)
+    else:
+        policy, acts_on = _render_policy(args.policy, args.id)
+        episode = rollout.policy_rollout(
+            args.id, lambda o: policy(o)[0], args.steps, args.seed, acts_on=acts_on, **shown
+        )
     if video:
         media.save_mp4(out, episode.frames, fps=episode.fps)
     else:
         media.save_png(out, episode.frames[-1])
     count = len(episode.frames)
-    print(f"wrote {out} ({count} frame{'s' if video else ''}, {episode.task_id})")
+    driver = "random actions" if args.policy is None else f"policy {args.policy}"
+    print(f"wrote {out} ({count} frame{'s' if video else ''}, {episode.task_id}, {driver})")
+
+
+def _render_policy(name: str, task_id: str):
+    """The ``OnnxPolicy`` that ``--policy`` names (a file, or ``reference``) and the task whose
+    observation it acts on: the one it was trained on, moved to ``task_id``'s background (a
+    joints policy drives any observation's video of its robot), else ``task_id`` itself."""
+    import numpy as np
+
+    from kpbench.aligned import member_ids
+    from kpbench.datasets.sources import shipped_policy
+    from kpbench.evaluation import OnnxPolicy
+
+    task = kpbench.spec(task_id)
+    path = Path(name)
+    if name == REFERENCE:
+        shipped = shipped_policy(REFERENCE_POLICIES.get(task.domain, ""))
+        if shipped is None:
+            raise InvalidArgumentError(
+                f"--policy reference: kpbench ships no reference policy of {task.domain}; give an .onnx file"
+            )
+        path = shipped
+    policy = OnnxPolicy(path, name=name)
+    acts_on = task.id
+    if policy.trained_on is not None:
+        trained = kpbench.spec(policy.trained_on)
+        if trained.domain != task.domain:
+            raise InvalidArgumentError(
+                f"--policy {name}: trained on {trained.id}, another robot than {task.id}'s; give a {task.domain} policy"
+            )
+        acts_on = member_ids(task.domain, task.background, [trained.observation])[0]
+    policy.check_task(acts_on, int(np.prod(registry.observation_shape(kpbench.spec(acts_on)))))
+    return policy, acts_on
 
 
 def _bench(args: argparse.Namespace) -> None:
@@ -98,7 +148,7 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
     p = commands.add_parser(
         "render",
         help="render a task to PNG or MP4",
-        description="Run random actions and save the last frame (.png) or every frame (.mp4).",
+        description="Run random actions (or a policy's) and save the last frame (.png) or every frame (.mp4).",
     )
     p.add_argument("id", help="task id, e.g. walker-true-kp")
     p.add_argument("--out", required=True, help="output FILE.png or FILE.mp4")
@@ -110,6 +160,13 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
         help="draw the keypoints, one colour each (on learned-kp ids: the detector's)",
     )
     p.add_argument("--scale", type=int, default=4, help="upscale factor of the saved frames (default 4)")
+    p.add_argument(
+        "--policy",
+        metavar="FILE.onnx|reference",
+        help="act with this exported policy instead of random actions (deterministic, run by onnxruntime); "
+        "a joints policy drives any observation's video of its robot; 'reference': the shipped joints "
+        "policy of the task's robot",
+    )
     p.set_defaults(run=_render)
 
 
@@ -163,4 +220,3 @@ CLI_BENCHMARK = clitools.Benchmark(
     add_options=_add_bench_cli_options,
     run=_bench_cli,
 )
-

@@ -6,8 +6,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 .venv/bin/kpbench list
-.venv/bin/kpbench render walker-true-kp --out out/walker-true-kp.mp4 --steps 300 --overlay-keypoints
-.venv/bin/kpbench render walker-learned-kp --out out/walker-learned-kp.mp4 --steps 300 --overlay-keypoints
+.venv/bin/kpbench render walker-true-kp --out out/walker-true-kp.mp4 --steps 300 --overlay-keypoints --policy reference
+.venv/bin/kpbench render walker-learned-kp --out out/walker-learned-kp.mp4 --steps 300 --overlay-keypoints --policy reference
 .venv/bin/kpbench render cheetah-learned-kp --out out/cheetah-learned-kp.png --steps 60 --overlay-keypoints
 # 40k env steps (about 20 s); the reference baselines train 1M (kpbench train --help).
 .venv/bin/kpbench train cheetah-joints --steps 40000 --out out/cheetah-joints --set evaluation.every_steps=20000

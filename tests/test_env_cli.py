@@ -1,13 +1,16 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import cv2
 import numpy as np
 
 import kpbench
 import kpbench.env
-from kpbench import cli, media, registry
+from kpbench import cli, env_cli, media, registry, rollout
+
+POLICIES = Path(__file__).parents[1] / "baselines" / "policies"
 
 
 def kpbench_cli(*args: str) -> subprocess.CompletedProcess:
@@ -54,6 +57,33 @@ def test_render_png_and_mp4(tmp_path):
     video = cv2.VideoCapture(str(mp4))
     assert int(video.get(cv2.CAP_PROP_FRAME_COUNT)) == 13 and int(video.get(cv2.CAP_PROP_FRAME_WIDTH)) == 256
     assert sorted(p.name for p in tmp_path.iterdir()) == ["episode.mp4", "frame.png"]  # no temporary left
+
+
+def _root_x(env, observation, info):
+    return float(env.physics.named.data.qpos["rootx"][0])
+
+
+def test_render_with_the_reference_policy_walks_where_random_actions_fall():
+    # the shipped joints policy drives a true-kp video: the joints twin is stepped alongside
+    policy, acts_on = env_cli._render_policy("reference", "walker-true-kp")
+    assert acts_on == "walker-joints-v0"
+    walked = rollout.policy_rollout("walker-true-kp", lambda o: policy(o)[0], 150, picture=_root_x, acts_on=acts_on)
+    fell = rollout.random_rollout("walker-true-kp", 150, picture=_root_x)
+    assert walked.frames[-1] - walked.frames[0] > 3.0  # metres forward in 5 s (5.0 measured)
+    assert abs(fell.frames[-1] - fell.frames[0]) < 1.0  # a fallen robot slides (0.5 measured)
+
+
+def test_render_policy_names_a_policy_of_another_robot_or_observation(tmp_path, capsys):
+    png = tmp_path / "frame.png"
+    cheetah = str(POLICIES / "cheetah-joints-v0-seed0.onnx")
+    assert cli.main(["render", "walker-joints", "--policy", cheetah, "--out", str(png)]) == 2
+    assert "trained on cheetah-joints-v0, another robot" in capsys.readouterr().err
+    pixels = str(POLICIES / "walker-pixels-v0-seed0.onnx")
+    assert cli.main(["render", "walker-true-kp", "--policy", pixels, "--out", str(png)]) == 2
+    assert "render walker-pixels-v0" in capsys.readouterr().err
+    assert cli.main(["render", "walker-learned-kp", "--policy", "reference", "--steps", "3", "--out", str(png)]) == 0
+    assert "walker-learned-kp-v2, policy reference" in capsys.readouterr().out
+    assert cv2.imread(str(png)).shape == (512, 512, 3)
 
 
 def test_bench_writes_a_table_and_json(tmp_path):
