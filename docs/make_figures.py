@@ -73,9 +73,70 @@ def shipped_weights(domain: str, background: str) -> Path:
     return weights.shipped(kpbench.spec(f"{domain}-learned-kp-{background}").weights_sha256)
 
 
+# Text that reads at 100% zoom beside 256-pixel tiles: a label column and a legend band.
+LABEL_WIDTH, TEXT_PX, SMALL_PX = 300, 30, 24
+WHITE, GREY = (255, 255, 255), (190, 190, 190)
+
+
+def _font(size: int, bold: bool = False):
+    from matplotlib.font_manager import findfont
+    from PIL import ImageFont
+
+    return ImageFont.truetype(findfont("DejaVu Sans:bold" if bold else "DejaVu Sans"), size)
+
+
+def _write(image: np.ndarray, lines: list[tuple[str, int, bool, tuple[int, int, int]]], x: int, y: int) -> np.ndarray:
+    """``image`` with ``lines`` (text, size, bold, colour) drawn one below the other from (x, y)."""
+    from PIL import Image, ImageDraw
+
+    canvas = Image.fromarray(image)
+    draw = ImageDraw.Draw(canvas)
+    for text, size, bold, colour in lines:
+        draw.text((x, y), text, font=_font(size, bold), fill=colour)
+        y += round(size * 1.3)
+    return np.array(canvas)
+
+
+def _row_label(domain: str, name: str, height: int) -> np.ndarray:
+    """The left column beside one row: the robot, then which frames the row shows."""
+    column = np.full((height, LABEL_WIDTH, 3), 24, np.uint8)
+    lines = [(domain, TEXT_PX, True, WHITE), *((part, SMALL_PX, False, GREY) for part in name.split(", "))]
+    return _write(column, lines, 20, height // 2 - round(TEXT_PX * 1.3 * len(lines) / 2))
+
+
+def _legend(width: int, scale: int) -> np.ndarray:
+    """The band above the rows: what the dots mean, with dots of confidence 0, 0.5 and 1 drawn
+    exactly as the rows draw them (kpbench.media.overlay_keypoints at the same scale)."""
+    size_text = "dot size: the detector's confidence in it, from"
+    band = _write(
+        np.full((140, width, 3), 24, np.uint8),
+        [
+            ("Shipped detectors' keypoints on frames they never trained on", TEXT_PX, True, WHITE),
+            (
+                "colour: one keypoint of the detector (a colour is the same keypoint in every frame)",
+                SMALL_PX,
+                False,
+                GREY,
+            ),
+            (size_text, SMALL_PX, False, GREY),
+        ],
+        20,
+        16,
+    )
+    x, y = 20 + round(_font(SMALL_PX).getlength(size_text)) + 16, 16 + round(TEXT_PX * 1.3) + round(SMALL_PX * 1.3)
+    for confidence, text in ((0.0, "0"), (0.5, "0.5"), (1.0, "1")):
+        patch = media.overlay_keypoints(np.full((16, 16, 3), 24, np.uint8), [[7.5, 7.5]], scale, np.array([confidence]))
+        top = y + SMALL_PX // 2 + 3 - patch.shape[0] // 2
+        band[top : top + patch.shape[0], x : x + patch.shape[1]] = patch
+        band = _write(band, [(text, SMALL_PX, False, GREY)], x + patch.shape[1] - 4, y)
+        x += patch.shape[1] + 50
+    return band
+
+
 def detectors() -> None:
     """Per robot, the shipped detectors' keypoints (colour = keypoint, size = confidence) on
-    frames they never trained on: black test frames, and the policy split on every background."""
+    frames they never trained on: black test frames, and the policy split on every background;
+    a label column names each row and a legend says what the dots mean."""
     from kpbench.detector import evaluate, pictures
     from kpbench.observations import weights
 
@@ -85,9 +146,11 @@ def detectors() -> None:
             detector, _ = weights.load(shipped_weights(domain, background))
             frames = evaluate.Split.load(datasets.get(dataset.format(d=domain), generate=True), split).frames
             chosen = frames[np.linspace(0, len(frames) - 1, DETECTOR_FRAMES).astype(int)]
-            rows.append(label(pictures.overlay_grid(detector, chosen, columns=DETECTOR_FRAMES), f"{domain}: {name}"))
+            tiles = pictures.overlay_grid(detector, chosen, columns=DETECTOR_FRAMES)
+            rows.append(np.concatenate([_row_label(domain, name, tiles.shape[0]), tiles], axis=1))
+    body = np.concatenate(rows)
     out = Path(__file__).with_name("detectors.png")
-    media.save_png(out, np.concatenate(rows))
+    media.save_png(out, np.concatenate([_legend(body.shape[1], SCALE), body]))
     print(f"wrote {out}")
 
 
