@@ -1,6 +1,4 @@
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import cv2
@@ -8,13 +6,9 @@ import numpy as np
 
 import kpbench
 import kpbench.env
-from kpbench import cli, env_cli, media, registry, rollout
+from kpbench import bench, cli, env_cli, media, registry, rollout
 
 POLICIES = Path(__file__).parents[1] / "baselines" / "policies"
-
-
-def kpbench_cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "kpbench.cli", *args], capture_output=True, text=True, timeout=300)
 
 
 def test_list_shows_every_task(capsys):
@@ -86,24 +80,12 @@ def test_render_policy_names_a_policy_of_another_robot_or_observation(tmp_path, 
     assert cv2.imread(str(png)).shape == (512, 512, 3)
 
 
-def test_bench_writes_a_table_and_json(tmp_path):
+def test_bench_writes_a_table_and_json(tmp_path, capsys):
     out = tmp_path / "bench.json"
-    result = kpbench_cli(
-        "bench",
-        "env",
-        "--seconds",
-        "0.2",
-        "--domains",
-        "cheetah",
-        "--observations",
-        "pixels",
-        "--backgrounds",
-        "black",
-        "--json",
-        str(out),
-    )
-    assert result.returncode == 0, result.stderr
-    assert "dm_control + physics.render" in result.stdout and "async x2" in result.stdout
+    options = ["--seconds", "0.2", "--domains", "cheetah", "--observations", "pixels", "--backgrounds", "black"]
+    assert cli.main(["bench", "env", *options, "--json", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "dm_control + physics.render" in printed and "async x2" in printed
     rows = json.loads(out.read_text())["rows"]
     assert {(r["config"], r["mode"]) for r in rows} == {
         ("dm_control", "single"),
@@ -135,3 +117,17 @@ def test_list_builds_no_env(monkeypatch, capsys):
     monkeypatch.setattr(kpbench.env.KeypointEnv, "__init__", refuse)
     assert cli.main(["list"]) == 0
     assert "walker-learned-kp-v2" in capsys.readouterr().out
+
+
+def test_bench_targets_prints_the_ratios_and_writes_json(tmp_path, capsys):
+    out = tmp_path / "targets.json"
+    args = ["bench", "env", "--targets", "--domains", "cheetah", "--loads", "idle", "--seconds", "0.1"]
+    assert cli.main([*args, "--json", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "dm_control Environment.step" in printed and "mjr_readPixels" in printed
+    rows = {r["loop"]: r for r in json.loads(out.read_text())["rows"]}
+    assert list(rows) == [bench.DM_STEP, bench.RENDER_FLOOR, "joints", "true-kp", "pixels", "learned-kp"]
+    assert rows["learned-kp"]["baseline"] == "pixels" and rows["pixels"]["target"] == 0.95
+    assert all(r["steps_per_s"] > 0 and r["load_average"] >= 0 for r in rows.values())
+    learned = rows["learned-kp"]
+    assert learned["vs_baseline"] == learned["steps_per_s"] / rows["pixels"]["steps_per_s"]
