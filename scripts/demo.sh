@@ -24,9 +24,9 @@ run() {
 run "set up .venv (the first run downloads and installs torch and the rest: minutes)" bash scripts/setup.sh
 run "list the tasks" .venv/bin/kpbench list
 run "render walker-true-kp, true keypoints (300 steps)" \
-  .venv/bin/kpbench render walker-true-kp --out out/walker-true-kp.mp4 --steps 300 --overlay-keypoints
+  .venv/bin/kpbench render walker-true-kp --out out/walker-true-kp.mp4 --steps 300 --overlay-keypoints --policy reference
 run "render walker-learned-kp and cheetah-learned-kp, the detector's keypoints" bash -c '
-  .venv/bin/kpbench render walker-learned-kp --out out/walker-learned-kp.mp4 --steps 300 --overlay-keypoints
+  .venv/bin/kpbench render walker-learned-kp --out out/walker-learned-kp.mp4 --steps 300 --overlay-keypoints --policy reference
   .venv/bin/kpbench render cheetah-learned-kp --out out/cheetah-learned-kp.png --steps 60 --overlay-keypoints'
 # 40k env steps; the reference baselines train 1M (kpbench train --help).
 run "train PPO on cheetah-joints for 40,000 env steps" \
