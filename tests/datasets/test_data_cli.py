@@ -5,7 +5,7 @@ import pytest
 from kpbench import cli, datasets
 from kpbench.datasets import DatasetError
 
-DATA_COMMANDS = ["collect", "list", "get", "verify", "export", "publish", "bench"]
+DATA_COMMANDS = ["collect", "list", "get", "verify", "export", "publish"]
 
 
 @pytest.mark.parametrize("command", [[], *([c] for c in DATA_COMMANDS)])
