@@ -152,8 +152,22 @@ def _copycat(folder: Path) -> Path:
     return path
 
 
-def _row(out: str, method: str) -> list[str]:
-    (line,) = [line for line in out.splitlines() if line.startswith(f"| 1 | {method}") or f"| {method} |" in line]
+def _tracks(out: str) -> dict[str, str]:
+    """The printed tables by track heading (``## joints · black · 1M``)."""
+    tracks, heading = {}, None
+    for line in out.splitlines():
+        if line.startswith("## "):
+            heading = line.removeprefix("## ")
+            tracks[heading] = ""
+        elif heading is not None:
+            tracks[heading] += line + "\n"
+    return tracks
+
+
+def _row(out: str, method: str, track: str = "joints · black · 1M") -> list[str]:
+    """The cells of ``method``'s row in ``track``'s table."""
+    table = _tracks(out)[track]
+    (line,) = [line for line in table.splitlines() if f"| {method} |" in line]
     return [cell.strip() for cell in line.strip("|").split("|")]
 
 
@@ -196,7 +210,8 @@ def test_a_reference_file_checked_itself_is_scored_once(capsys):
     path = REPOSITORY / "leaderboard" / "submissions" / "kpbench-ppo.json"
     assert main(["score", "--reps", "200", "--submissions", str(path.parent), str(path)]) == 0
     out = capsys.readouterr().out
-    assert out.count("PPO (rsl-rl, the study's Table 1) (reference)") == 1
+    tracks = {name: table for name, table in _tracks(out).items() if name != "Claimed, not measured"}
+    assert tracks and all(t.count("PPO (rsl-rl, the study's Table 1) (reference)") == 1 for t in tracks.values())
 
 
 def test_a_broken_shipped_board_is_one_line(tmp_path, monkeypatch, capsys):
