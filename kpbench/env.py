@@ -6,23 +6,26 @@ from __future__ import annotations
 import dataclasses
 import numbers
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
-import mujoco
 import numpy as np
-from dm_control.mujoco import engine
-from dm_control.rl import control
 from gymnasium import spaces
 
 from kpbench import backgrounds, registry
 from kpbench.actions import check_action
 from kpbench.errors import InvalidArgumentError, UnknownArgumentError
+from kpbench.lazy import lazy_module
 from kpbench.observations import PROVIDERS, StepView
 from kpbench.rendering import Renderer
 from kpbench.robot import Robot, model_xml, quiet_model_warnings
 from kpbench.spec import TaskSpec
 from kpbench.tasks import DOMAINS
+
+# MuJoCo and dm_control load when an env is made, not when kpbench's commands build their parsers
+mujoco = lazy_module("mujoco")
+if TYPE_CHECKING:
+    from dm_control.mujoco import engine
 
 ENV_KWARGS = ("render_mode", "weights", "include_confidence")
 RESET_OPTIONS = ("texture",)
@@ -98,6 +101,8 @@ class PhysicsStepper:
     A ``Physics`` that steps otherwise (not legacy, RK4, its own ``step``) keeps dm_control's."""
 
     def __init__(self, physics: engine.Physics, substeps: int) -> None:
+        from dm_control.mujoco import engine
+
         self.physics = physics
         self.substeps = substeps
         self._model, self._data = physics.model.ptr, physics.data.ptr
@@ -125,6 +130,9 @@ class PhysicsStepper:
         new = np.greater(self._warnings, before)
         if not new.any():
             return
+        from dm_control.mujoco import engine
+        from dm_control.rl import control
+
         names = ", ".join(np.compress(new, list(mujoco.mjtWarning.__members__)))
         message = engine._INVALID_PHYSICS_STATE.format(warning_names=names)
         if getattr(self.physics, "_warnings_cause_exception", True):  # False in suppress_physics_errors()

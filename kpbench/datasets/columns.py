@@ -16,11 +16,13 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import h5py
 import numpy as np
 
 from kpbench.datasets import schema
 from kpbench.datasets.schema import FIX, DatasetError
+from kpbench.lazy import lazy_module
+
+h5py = lazy_module("h5py")  # executed on first use: importing this module stays cheap
 
 FLOAT_FIELDS = tuple(name for name in schema.STATE_FIELDS if np.dtype(schema.FIELDS[name].dtype).kind == "f")
 # What a file's plan attribute must name: the fields of collection.Plan (publish reads them).
