@@ -83,7 +83,7 @@ def test_evaluate_is_deterministic_for_a_seed_and_writes_json(tiny_run, tmp_path
 def test_evaluate_refuses_a_policy_of_another_task_and_a_non_onnx_file(tiny_run, tmp_path, capsys):
     out, _ = tiny_run
     assert main(["evaluate", "cheetah-true-kp", "--policy", str(out / "policy.onnx"), "--episodes", "1"]) == 2
-    message = "takes 17-dim observations (trained on cheetah-joints-v0); cheetah-true-kp-v0 gives 36"
+    message = "trained on cheetah-joints-v0 (cheetah, joints), not on cheetah's true-kp; evaluate it on cheetah-joints"
     assert message in capsys.readouterr().err
     junk = tmp_path / "junk.onnx"
     junk.write_bytes(b"not a model")
