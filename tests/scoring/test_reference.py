@@ -120,11 +120,12 @@ def test_the_shipped_reference_board_is_what_the_committed_leaderboard_gives():
 
 def test_only_measured_reference_results_ship_and_the_rest_are_named():
     loaded = reference.shipped()
-    (ppo,) = loaded.submissions  # the 300k reference has no measured result yet
-    assert ppo.is_reference and ppo.path.name == "kpbench-ppo.json"
-    for task_id, files in ppo.policies.items():
-        assert isinstance(board.measured(ppo, task_id, loaded.records), np.ndarray), task_id
-        assert all(measurement.key(task_id, f.sha256) in loaded.records.measurements for f in files)
+    assert loaded.submissions
+    for ppo in loaded.submissions:  # each reference file with a measured result (1M; 300k too once measured)
+        assert ppo.is_reference and ppo.path.name in ("kpbench-ppo.json", "kpbench-ppo-300k.json")
+        for task_id, files in ppo.policies.items():
+            assert isinstance(board.measured(ppo, task_id, loaded.records), np.ndarray), task_id
+            assert all(measurement.key(task_id, f.sha256) in loaded.records.measurements for f in files)
     data = json.loads(reference.REFERENCE_BOARD.read_text())
     assert loaded.not_measured == sum(len(r["not_measured"]) for r in data["references"]) > 0
 
@@ -211,7 +212,8 @@ def test_a_reference_file_checked_itself_is_scored_once(capsys):
     assert main(["score", "--reps", "200", "--submissions", str(path.parent), str(path)]) == 0
     out = capsys.readouterr().out
     tracks = {name: table for name, table in _tracks(out).items() if name != "Claimed, not measured"}
-    assert tracks and all(t.count("PPO (rsl-rl, the study's Table 1) (reference)") == 1 for t in tracks.values())
+    rows = {name: table.count("PPO (rsl-rl, the study's Table 1) (reference)") for name, table in tracks.items()}
+    assert rows["joints · black · 1M"] == 1 and all(count <= 1 for count in rows.values()), rows
 
 
 def test_a_broken_shipped_board_is_one_line(tmp_path, monkeypatch, capsys):
