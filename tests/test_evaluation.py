@@ -13,6 +13,7 @@ from onnx import TensorProto, helper, numpy_helper
 import kpbench
 from kpbench import evaluation
 from kpbench.evaluation import OnnxPolicy, PolicyError
+from tests.scoring.onnx_models import loop_body
 
 REPOSITORY = Path(__file__).resolve().parents[1]
 OBSERVATIONS, ACTIONS = 17, 6  # cheetah-joints
@@ -90,19 +91,7 @@ def test_a_policy_trained_on_another_robot_or_observation_is_refused_however_wel
 
 def _loop_with(body_nodes, initializers=()) -> onnx.ModelProto:
     """A model whose actions pass through a Loop whose body holds ``body_nodes`` (a subgraph)."""
-    body = helper.make_graph(
-        [helper.make_node("Identity", ["cond_in"], ["cond_out"]), *body_nodes],
-        "body",
-        [
-            helper.make_tensor_value_info("i", TensorProto.INT64, []),
-            helper.make_tensor_value_info("cond_in", TensorProto.BOOL, []),
-            helper.make_tensor_value_info("x_in", TensorProto.FLOAT, None),
-        ],
-        [
-            helper.make_tensor_value_info("cond_out", TensorProto.BOOL, []),
-            helper.make_tensor_value_info("x_out", TensorProto.FLOAT, None),
-        ],
-    )
+    body = loop_body(body_nodes)
     trips = numpy_helper.from_array(np.array(1, dtype=np.int64), "trips")
     keep = numpy_helper.from_array(np.array(True), "keep")
     nodes = [

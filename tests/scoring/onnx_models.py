@@ -73,12 +73,10 @@ def scalar_output() -> bytes:
     return _model([node], output_shape=())
 
 
-def endless_loop() -> bytes:
-    """A Loop of 10^12 iterations around the actions: runs for days."""
-    trips = numpy_helper.from_array(np.array(10**12, dtype=np.int64), "trips")
-    keep = numpy_helper.from_array(np.array(True), "keep")
-    body = helper.make_graph(
-        [helper.make_node("Identity", ["cond_in"], ["cond_out"]), helper.make_node("Identity", ["x_in"], ["x_out"])],
+def loop_body(nodes: list) -> onnx.GraphProto:
+    """The body of a Loop that carries ``x_in`` to ``x_out`` through ``nodes`` and keeps going."""
+    return helper.make_graph(
+        [helper.make_node("Identity", ["cond_in"], ["cond_out"]), *nodes],
         "body",
         [
             helper.make_tensor_value_info("i", TensorProto.INT64, []),
@@ -90,6 +88,13 @@ def endless_loop() -> bytes:
             helper.make_tensor_value_info("x_out", TensorProto.FLOAT, None),
         ],
     )
+
+
+def endless_loop() -> bytes:
+    """A Loop of 10^12 iterations around the actions: runs for days."""
+    trips = numpy_helper.from_array(np.array(10**12, dtype=np.int64), "trips")
+    keep = numpy_helper.from_array(np.array(True), "keep")
+    body = loop_body([helper.make_node("Identity", ["x_in"], ["x_out"])])
     nodes = [
         helper.make_node("MatMul", ["obs", "weights"], ["zero"]),
         helper.make_node("Loop", ["trips", "keep", "zero"], ["actions"], body=body),
