@@ -23,12 +23,12 @@ CATALOGUE = Path(__file__).with_name("catalogue.json")
 _SHA256 = re.compile(r"^[0-9a-f]{64}$")
 # A dataset's name becomes a file name in the cache and the last part of a mirror's URL: letters,
 # digits, '.', '_' and '-', never a separator, never '..' (``../../x`` would leave the cache).
-_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$")
+_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,127}")  # fullmatch: "$" would let "abc\n" through
 
 
 def check_name(name: object) -> str:
     """``name`` where it is a safe dataset name; else DatasetError saying what one is."""
-    if not isinstance(name, str) or not _NAME.match(name) or ".." in name:
+    if not isinstance(name, str) or not _NAME.fullmatch(name) or ".." in name:
         raise DatasetError(
             f"{str(name)[:80]!r} is not a dataset name: use letters, digits, '.', '_' and '-' (at most 128, "
             "starting with a letter or digit, no '..')"

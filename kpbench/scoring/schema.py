@@ -147,6 +147,10 @@ def _text_problem(value: str, limit: int, one_line: bool = True) -> str | None:
         return f"{len(value):,} characters; at most {limit:,}"
     if one_line and _NOT_ONE_LINE.search(value):
         return "must be one line: no newlines, tabs or other control characters"
+    try:
+        value.encode("utf-8")
+    except UnicodeEncodeError:  # a lone surrogate (JSON's "\ud800"): the board could not write it
+        return "holds a lone UTF-16 surrogate (\\ud800-\\udfff), which is no character; remove it"
     return None
 
 

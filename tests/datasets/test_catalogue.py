@@ -197,3 +197,9 @@ def test_get_generate_outside_the_clone_collects_with_the_shipped_policies(actio
     got = datasets.get(entry["name"], generate=True, progress=False, catalogue_path=str(path))
     assert file_sha256(got) == entry["sha256"]  # the catalogue's bytes
     assert list(elsewhere.iterdir()) == []
+
+
+def test_a_name_with_a_trailing_newline_is_not_a_dataset_name():
+    """``$`` matches before a final newline; the whole name must match."""
+    with pytest.raises(DatasetError, match="not a dataset name"):
+        catalogue.check_name("walker-black-10k-v0\n")

@@ -176,3 +176,10 @@ def test_values_at_the_limits_are_valid():
         {"seed": i, "return": 1.0, "curve": [[1, 2.0]] * 1000} for i in range(schema.MAX_SEEDS)
     ]
     assert validate(data, "ok.json") == []
+
+
+@pytest.mark.parametrize("field", ["method", "description"])
+def test_a_lone_surrogate_in_a_text_field_is_a_problem_not_a_crash(field):
+    """JSON allows "\\ud800"; written into the board it raised UnicodeEncodeError."""
+    data = _with(lambda d: d.update({field: "ok \ud800"}))
+    assert any(f"{field}: holds a lone UTF-16 surrogate" in p for p in validate(data, "s.json"))
