@@ -64,26 +64,27 @@ setup(
     # oldest whose physics give the states tests/tasks/test_dynamics.py pins (MuJoCo 3.2.1 with
     # dm_control 1.0.22 moves the walker's state by 0.13 in 200 steps; before 3.2.1 MuJoCo has no
     # tex_data, which the textured backgrounds write); Gymnasium 1.1 added the AutoresetMode the
-    # vector env declares. requirements-lock.txt pins the exact versions tested; scripts/setup.sh
-    # installs those.
+    # vector env declares. The other floors are the oldest releases the default test tier passes
+    # with, all of them at once (bash scripts/check_floors.sh). requirements-lock.txt pins the
+    # exact versions tested; scripts/setup.sh installs those.
     install_requires=[
         "dm-control>=1.0.52,<1.1",
         "mujoco>=4.0.1,<4.1",
-        "gymnasium>=1.1,<2",
-        "numpy>=1.24,<3",
-        "h5py>=3.8,<4",
-        "opencv-python-headless>=4.8,<6",
+        "gymnasium>=1.1.1,<2",
+        "numpy>=1.24.4,<3",
+        "h5py>=3.10,<4",  # 3.10 bundles HDF5 1.14, whose chunk index the frame checks read
+        "opencv-python-headless>=4.8.1.78,<6",
         # Install the CPU build first (pip install torch==2.13.0); a bare "torch" pulls a CUDA build.
         "torch>=2.6,<3",
-        # 5.0.1-5.5.1 take as_onnx(verbose), 5.5.2 and 6.x as_onnx(); kpbench handles both.
-        "rsl-rl-lib>=5.0.1,<6.2",
-        "tensordict>=0.7,<1",  # rsl-rl's observations (TensorDict), which kpbench builds itself
-        "tensorboard>=2.14,<3",  # training logs (torch.utils.tensorboard)
+        # 5.5.0-5.5.1 take as_onnx(verbose), 5.5.2 and 6.x as_onnx(); kpbench handles both.
+        "rsl-rl-lib>=5.5,<6.2",  # before 5.5 the pixels PPO fails in rsl-rl (torch.cat of no tensors)
+        "tensordict>=0.7.2,<1",  # rsl-rl's observations (TensorDict), which kpbench builds itself
+        "tensorboard>=2.14.1,<3",  # training logs (torch.utils.tensorboard)
         "tqdm>=4.60,<5",
-        "safetensors>=0.4,<1",
-        "onnxruntime>=1.17,<2",
-        "onnx>=1.15,<2",
-        "matplotlib>=3.7,<4",  # learning curves and leaderboard charts
+        "safetensors>=0.4.5,<1",
+        "onnxruntime>=1.17.3,<2",
+        "onnx>=1.16.2,<2",  # rsl-rl needs onnxscript, which needs onnx 1.16
+        "matplotlib>=3.10,<4",  # charts; before 3.10 the per-task chart loses labels like "$x^2$"
         "tomli>=2,<3; python_version < '3.11'",
     ],
     extras_require={

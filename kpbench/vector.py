@@ -151,6 +151,9 @@ class ProcessVectorEnv(gym.vector.VectorEnv):
         timeout: float | None = None,
         **kwargs: Any,
     ) -> None:
+        # set first: a VectorEnv closes itself when collected (Gymnasium 1.1 even when __init__
+        # raised), and close_extras must then find nothing to close rather than fail
+        self._local, self._workers, self._timeout = None, [], CLOSE_TIMEOUT
         self._timeout = worker_timeout(timeout)
         _check_main_guard()
         probe = make(task_id, **kwargs)  # spaces and buffer sizes

@@ -74,9 +74,11 @@ def test_autoreset_on_the_step_after_truncation(vectorization, vector, make_env)
     np.testing.assert_array_equal(observations[0], single.reset()[0])
 
 
-@pytest.mark.parametrize("vectorization", ["sync", "async"])
-def test_same_step_autoreset_returns_the_reset_observation_and_keeps_the_final_one(vectorization, make_env):
-    envs = kpbench.make_vec("cheetah-learned-kp", 2, vectorization, autoreset_mode="same_step")
+# the autoreset is the vector env's, whatever the observation: learned-kp (a frame rendered at the
+# reset) in the async workers, true-kp (50 times faster) in the sync env
+@pytest.mark.parametrize(("vectorization", "task_id"), [("sync", "cheetah-true-kp"), ("async", "cheetah-learned-kp")])
+def test_same_step_autoreset_returns_the_reset_observation_and_keeps_the_final_one(vectorization, task_id, make_env):
+    envs = kpbench.make_vec(task_id, 2, vectorization, autoreset_mode="same_step")
     try:
         assert envs.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
         envs.reset(seed=0)
@@ -88,7 +90,7 @@ def test_same_step_autoreset_returns_the_reset_observation_and_keeps_the_final_o
         next_observations, *_ = envs.step(np.stack([actions[0], actions[0]]))
     finally:
         envs.close()
-    single = make_env("cheetah-learned-kp")
+    single = make_env(task_id)
     single.reset(seed=0)
     for action in actions:
         last, *_ = single.step(action)

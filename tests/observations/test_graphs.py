@@ -31,7 +31,11 @@ def test_a_shipped_graph_is_the_export_of_its_weights_so_keypoints_are_bit_ident
     network, _ = weights.load(folder)
     exported = export_graph(network)  # what every env build ran before the graph was shipped
     shipped = (folder / graphs.GRAPH).read_bytes()
-    assert shipped == exported
+    import onnx
+    import torch
+
+    if onnx.load_from_string(shipped).producer_version == torch.__version__.split("+")[0]:
+        assert shipped == exported  # another torch exports other bytes (scripts/check_floors.sh): the keypoints below
     frames = np.random.default_rng(1).integers(0, 256, (4, 128, 128, 3), dtype=np.uint8)
     in_memory = OnnxDetector(network)(frames)
     from_file = OnnxDetector.from_graph(shipped, network.config)(frames)
