@@ -13,6 +13,7 @@ from onnx import TensorProto, helper, numpy_helper
 import kpbench
 from kpbench import evaluation
 from kpbench.evaluation import OnnxPolicy, PolicyError
+from tests.scoring import onnx_models
 from tests.scoring.onnx_models import loop_body
 
 REPOSITORY = Path(__file__).resolve().parents[1]
@@ -191,3 +192,21 @@ def test_measurement_seeds_are_drawn_fresh_from_the_os_above_every_other_seed():
     for bad in (0, -1, 2.5, True):
         with pytest.raises(kpbench.errors.InvalidArgumentError, match="draw_seeds needs a whole number"):
             evaluation.draw_seeds(bad)
+
+
+@pytest.mark.parametrize("model", ["batch_aware", "row_mixing"])
+def test_a_policy_sees_one_observation_at_a_time_whatever_the_batch(model):
+    # by its batch a policy could tell a measurement (30 episodes at once) from kpbench evaluate
+    # (10) or an audit (1), and make one episode's actions depend on the others'
+    policy = OnnxPolicy(getattr(onnx_models, model)())
+    observations = np.random.default_rng(0).normal(size=(30, 17)).astype(np.float32)
+    alone = np.concatenate([policy(observations[i : i + 1]) for i in range(30)])
+    assert np.array_equal(policy(observations), alone) and np.array_equal(policy(observations[:10]), alone[:10])
+
+
+def test_a_policy_with_a_fixed_batch_is_refused_as_it_loads():
+    model = onnx.load_from_string(onnx_models.linear(0.1))
+    model.graph.input[0].type.tensor_type.shape.dim[0].dim_value = 10  # exported for exactly 10 episodes
+    with pytest.raises(PolicyError, match=r"its input has a fixed batch of 10; .* dynamic batch axis"):
+        OnnxPolicy(model.SerializeToString())
+    assert OnnxPolicy(onnx_models.linear(0.1))(np.zeros((0, 17), np.float32)).shape == (0, 6)

@@ -6,6 +6,7 @@ outside the checkout, with PYTHONPATH unset, so that nothing can be read from th
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import shutil
@@ -20,6 +21,9 @@ import pytest
 from kpbench import datasets
 from kpbench.datasets import catalogue
 from kpbench.fileio import file_sha256
+from kpbench.scoring import measurement
+from tests.scoring import onnx_models
+from tests.scoring.conftest import constant_record
 
 ROOT = Path(__file__).resolve().parents[1]
 POLICY = "baselines/policies/walker-joints-v0-seed0.onnx"
@@ -85,27 +89,37 @@ def test_the_wheel_ships_the_reference_board_and_only_the_catalogue_s_policies(i
 def test_score_outside_a_clone_compares_the_file_with_the_shipped_references(installed):
     folder = installed["cwd"] / "submission"
     folder.mkdir()
-    seeds = []
-    for seed in range(3):  # the reference's own policies: their shipped records measure them
-        shutil.copy(ROOT / "baselines" / "policies" / f"cheetah-joints-v0-seed{seed}.onnx", folder / f"p{seed}.onnx")
+    seeds, records = [], measurement.Records({}, {})
+    for seed in range(3):  # policies of its own, with measurements recorded beside it
+        model = onnx_models.linear(0.05 * (seed + 1))
+        (folder / f"p{seed}.onnx").write_bytes(model)
         seeds.append({"seed": seed, "return": 450.0, "policy": f"p{seed}.onnx"})
+        sha256 = hashlib.sha256(model).hexdigest()
+        records.measurements[measurement.key("cheetah-joints-v0", sha256)] = constant_record(
+            "cheetah-joints-v0", sha256, 300.0 + seed
+        )
+    records.save(installed["cwd"] / "leaderboard")
     mine = {
         "schema_version": 2,
-        "method": "Copycat",
+        "method": "Mine",
         "authors": ["A. Author"],
         "code_url": "https://example.org/code",
-        "description": "the reference policies again",
+        "description": "policies of its own",
         "results": {"cheetah-joints-v0": {"env_steps": 1_000_000, "seeds": seeds}},
     }
     (folder / "mine.json").write_text(json.dumps(mine))
     result = _run(installed, installed["venv"] / "bin" / "kpbench", "score", "--reps", "200", "submission/mine.json")
     assert result.returncode == 0, result.stderr
     rows = {line.split("|")[2].strip(): line.split("|") for line in result.stdout.splitlines() if line.startswith("| ")}
-    assert rows["Copycat"][7].strip() != "-"  # P(> PPO joints)
+    assert rows["Mine"][7].strip() != "-"  # P(> PPO joints)
     assert "PPO (rsl-rl, the study's Table 1) (reference)" in rows
     assert "https://github.com/kpbench/kpbench/blob/main/leaderboard/measurements.json" in result.stdout
     result = _run(installed, installed["venv"] / "bin" / "kpbench", "score", "--no-references", "submission/mine.json")
     assert result.returncode == 0 and "(reference)" not in result.stdout, result.stderr
+    # the reference's own policy files, as someone else's: refused from a pip install too
+    shutil.copy(ROOT / "baselines" / "policies" / "cheetah-joints-v0-seed0.onnx", folder / "p0.onnx")
+    result = _run(installed, installed["venv"] / "bin" / "kpbench", "score", "--reps", "200", "submission/mine.json")
+    assert result.returncode == 2 and "a copy of a kpbench reference policy" in result.stderr, result.stderr
 
 
 def test_data_get_generate_outside_a_clone_collects_with_the_shipped_policies(installed, tmp_path, monkeypatch):

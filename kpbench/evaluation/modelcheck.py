@@ -160,3 +160,48 @@ def check_model(model: bytes) -> None:
             _check_graph(value, 0)
     if not graphs:
         raise ModelError("not a readable ONNX policy (no graph in it)")
+
+
+TENSOR_DOC_STRING = 12
+NETWORK_FIELDS = 200_000  # initializers, nodes and their parts read at most (kpbench's policies: under 1,000)
+NODE_NAME, NODE_DOC_STRING = 3, 6
+
+
+def network(model: bytes) -> str:
+    """A sha256 of what a policy computes with, blind to what it is called: its initializers'
+    contents (shape, type and data, as a multiset: their names and order left out) and its nodes'
+    operators and attributes in order (node names and doc strings left out). Two files that differ
+    only in metadata, doc strings, producer or tensor names have one ``network``: one trained
+    policy shipped as several "seeds", or someone else's policy with a new doc string. A
+    deterrent, not a proof: one weight changed by a rounding step, or an extra Identity node,
+    makes another network that acts the same. Raises ``ModelError`` where the bytes are not ONNX
+    or hold more than ``NETWORK_FIELDS`` entries (a file made to be slow to read)."""
+    import hashlib
+
+    # every graph field, in order: protobuf merges repeated ones into the graph onnxruntime runs
+    graphs = [value for field, wire, value in _fields(memoryview(model)) if field == MODEL_GRAPH and wire == 2]
+    if not graphs:
+        raise ModelError("not a readable ONNX policy (no graph in it)")
+    tensors, nodes, budget = [], hashlib.sha256(), NETWORK_FIELDS
+    for field, wire, value in (item for graph in graphs for item in _fields(graph)):
+        budget -= 1
+        if budget < 0:
+            raise ModelError(f"more than {NETWORK_FIELDS:,} graph entries; no policy kpbench runs has as many")
+        if wire != LENGTH_DELIMITED:
+            continue
+        if field == GRAPH_INITIALIZERS:
+            kept = hashlib.sha256()
+            for part, part_wire, content in _fields(value):
+                budget -= 1
+                if part not in (TENSOR_NAME, TENSOR_DOC_STRING):
+                    kept.update(f"{part}:{part_wire}:".encode())
+                    kept.update(bytes(content) if isinstance(content, memoryview) else str(content).encode())
+            tensors.append(kept.hexdigest())
+        elif field == GRAPH_NODES:
+            for part, _, content in _fields(value):
+                budget -= 1
+                if part in (NODE_OP_TYPE, NODE_DOMAIN, NODE_ATTRIBUTES):
+                    nodes.update(f"{part}:".encode())
+                    nodes.update(bytes(content) if isinstance(content, memoryview) else str(content).encode())
+            nodes.update(b";")
+    return hashlib.sha256(("".join(sorted(tensors)) + nodes.hexdigest()).encode()).hexdigest()

@@ -33,7 +33,11 @@ def read_model(path: str | os.PathLike) -> bytes:
 
 class OnnxPolicy:
     """``policy(observations)`` -> deterministic actions, for observations (B, D) or (B, *shape)
-    (frames are flattened as the file expects them). ``model``: the file's bytes, or its path
+    (frames are flattened as the file expects them). The model is run on one observation at a
+    time, whatever B: it cannot tell a measurement (30 episodes at once) from ``kpbench evaluate``
+    (10) or an audit's re-run (1) by the batch it is given, nor make one episode's actions depend
+    on another's; on every reference policy the actions are bit for bit those of one batched
+    call. ``model``: the file's bytes, or its path
     (read here, then run from the bytes); ``name`` is what messages call it (default: the path,
     or "policy"); ``threads``: onnxruntime's intra-op threads (0: its default, one per core)."""
 
@@ -58,6 +62,11 @@ class OnnxPolicy:
         inputs = self.session.get_inputs()
         if len(inputs) != 1 or len(inputs[0].shape) != 2:
             raise PolicyError(f"{self.name}: expected one input of shape (batch, observation dims)")
+        if isinstance(inputs[0].shape[0], int) and inputs[0].shape[0] != 1:
+            raise PolicyError(
+                f"{self.name}: its input has a fixed batch of {inputs[0].shape[0]}; kpbench runs one observation "
+                "at a time: export it with a dynamic batch axis (or a batch of 1)"
+            )
         self.input_name = inputs[0].name
         self.observation_dims = inputs[0].shape[1]
         self.metadata: dict[str, Any] = self._metadata(self.session.get_modelmeta().custom_metadata_map.get("kpbench"))
@@ -117,11 +126,21 @@ class OnnxPolicy:
             observations = observations.reshape(1, -1)  # one observation: a vector or a frame
         elif observations.ndim > 2:
             observations = observations.reshape(len(observations), -1)  # a batch of frames
-        actions = self.session.run(None, {self.input_name: observations})[0]
-        if not isinstance(actions, np.ndarray) or actions.ndim != 2 or len(actions) != len(observations):
-            shape = getattr(actions, "shape", type(actions).__name__)
-            raise PolicyError(
-                f"{self.name}: gave actions of shape {shape} for {len(observations)} observations; "
-                "its first output must be (batch, action dims)"
-            )
-        return actions
+        rows = []
+        for row in range(len(observations)):
+            actions = self.session.run(None, {self.input_name: observations[row : row + 1]})[0]
+            if not isinstance(actions, np.ndarray) or actions.ndim != 2 or len(actions) != 1:
+                shape = getattr(actions, "shape", type(actions).__name__)
+                raise PolicyError(
+                    f"{self.name}: gave actions of shape {shape} for one observation; "
+                    "its first output must be (batch, action dims)"
+                )
+            if rows and actions.shape != rows[0].shape:
+                raise PolicyError(
+                    f"{self.name}: gave {rows[0].shape[1]} actions for one observation, {actions.shape[1]} for another"
+                )
+            rows.append(actions)
+        if not rows:
+            dims = self.session.get_outputs()[0].shape
+            return np.zeros((0, dims[-1] if dims and isinstance(dims[-1], int) else 0), dtype=np.float32)
+        return np.concatenate(rows)

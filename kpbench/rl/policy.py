@@ -22,7 +22,7 @@ OPSET = 18
 
 def exportable_actor(actor):
     """rsl-rl's own ONNX-ready copy of ``actor`` (normalizer, MLP, deterministic head), across the
-    releases kpbench supports: 5.0.1-5.5.1 take ``as_onnx(verbose)``, 5.5.2 and 6.x ``as_onnx()``."""
+    releases kpbench supports: 5.5.0-5.5.1 take ``as_onnx(verbose)``, 5.5.2 and 6.x ``as_onnx()``."""
     if "verbose" in inspect.signature(actor.as_onnx).parameters:
         return actor.as_onnx(verbose=False)
     return actor.as_onnx()

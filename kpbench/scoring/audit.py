@@ -17,9 +17,15 @@ count on being skipped), is run again in the sandbox on the recorded seeds:
   episodes, treating the re-runs as independent of the recorded ones, the worst case), and at
   least ``TOLERANCE_FLOOR`` return points, of the recorded returns of the same episodes.
 
+  The spread is the re-run's own once ``STEADY_SPREAD`` or more episodes are re-run (a record
+  cannot widen its tolerance with made-up returns of 0 and 1000), the record's below that.
+
 A record edited by hand consistently (returns, mean and standard error together) passes the
 static checks; the re-run catches it whenever one of its edited episodes is in the sample, and
-``--audit`` without ``--sample`` re-runs every recorded episode.
+``--audit`` without ``--sample`` re-runs every recorded episode. A record made of genuine
+episodes on seeds picked afterwards (the best 30 of thousands) reproduces exactly; ``--fresh N``
+catches it: N episodes on seeds drawn now, whose mean must lie within the same tolerance of the
+record's mean (``compare_fresh``).
 """
 
 from __future__ import annotations
@@ -36,6 +42,7 @@ from kpbench.scoring.board import Submission
 
 TOLERANCE_SE = 4.0
 TOLERANCE_FLOOR = 10.0
+STEADY_SPREAD = 10  # re-run episodes from which their own spread sets the tolerance
 # Packages whose version can change a return beside the CPU: the physics and the policy runner.
 SAME_SOFTWARE = ("mujoco", "dm_control", "onnxruntime")
 
@@ -109,12 +116,36 @@ def compare(record: dict, episodes: list[int], returns: np.ndarray, exact: bool)
                 f"seed {record['seeds'][i]} recorded {record['returns'][i]!r}, re-run {found!r}"
             )
         return None
-    allowed = max(TOLERANCE_FLOOR, TOLERANCE_SE * measurement.spread(record["returns"]) * np.sqrt(2 / len(episodes)))
+    allowed = max(TOLERANCE_FLOOR, TOLERANCE_SE * _spread(record, returns) * np.sqrt(2 / len(episodes)))
     gap = abs(float(np.mean(returns)) - float(np.mean(recorded)))
     if gap > allowed:
         return (
             f"re-run mean {float(np.mean(returns)):.1f} of {len(episodes)} episode(s) lies {gap:.1f} from the "
             f"recorded {float(np.mean(recorded)):.1f} (allowed {allowed:.1f} on another kind of machine)"
+        )
+    return None
+
+
+def _spread(record: dict, returns: np.ndarray) -> float:
+    """The episode spread a tolerance is made of: the re-run's, or the record's for few re-runs."""
+    return float(np.std(returns, ddof=1)) if len(returns) >= STEADY_SPREAD else measurement.spread(record["returns"])
+
+
+def compare_fresh(record: dict, returns: np.ndarray) -> str | None:
+    """Why the returns of episodes on fresh seeds say ``record`` is not a measurement of its
+    policy (None if they agree): their mean must lie within ``TOLERANCE_SE`` standard errors of
+    the difference of two means (spread x sqrt(1/k + 1/n), k fresh, n recorded episodes, the
+    wider of their two spreads), and at least ``TOLERANCE_FLOOR``, of the record's mean."""
+    # the wider of the two spreads: a policy that falls now and then may show no fall in a few
+    # fresh episodes; seeds picked for their returns show a narrow spread, the fresh ones the true one
+    fresh_spread = float(np.std(returns, ddof=1)) if len(returns) > 1 else 0.0
+    spread = max(fresh_spread, measurement.spread(record["returns"]))
+    allowed = max(TOLERANCE_FLOOR, TOLERANCE_SE * spread * np.sqrt(1 / len(returns) + 1 / len(record["returns"])))
+    gap = abs(float(np.mean(returns)) - record["mean"])
+    if gap > allowed:
+        return (
+            f"{len(returns)} episode(s) on fresh seeds average {float(np.mean(returns)):.1f}, {gap:.1f} from the "
+            f"recorded mean {record['mean']:.1f} (allowed {allowed:.1f}): its seeds were not a fair draw"
         )
     return None
 
@@ -125,9 +156,12 @@ def audit(
     sample: int | None = None,
     rerun: Rerun | None = None,
     log: Callable[[str], None] = print,
+    fresh: int = 0,
 ) -> list[Finding]:
     """Every record that fails the static checks, measures no shipped policy, or whose sampled
-    episodes (``sample`` in all; every one if None) do not reproduce; empty if all pass."""
+    episodes (``sample`` in all; every one if None) do not reproduce; with ``fresh``, also each
+    sampled record whose policy's returns on ``fresh`` seeds drawn now disagree with it
+    (``compare_fresh``); empty if all pass."""
     if rerun is None:
         rerun = lambda task, policy, seeds: measurement.sandboxed(task, policy)(seeds)  # noqa: E731
     shipped = shipped_policies(submissions)
@@ -158,4 +192,13 @@ def audit(
         )
         if problem:
             findings.append(Finding(name, problem))
+        if fresh and not problem:
+            seeds = measurement.draw_seeds(fresh, taken=record["seeds"])
+            try:
+                problem = compare_fresh(record, np.asarray(rerun(record["task"], policy, seeds), dtype=float))
+            except sandbox.SandboxError as error:
+                problem = f"could not be run on fresh seeds: {error}"
+            log(f"audit {name}: {fresh} episode(s) on fresh seeds: " + ("fails" if problem else "agree"))
+            if problem:
+                findings.append(Finding(name, problem))
     return findings

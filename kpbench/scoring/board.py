@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import hashlib
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -28,6 +28,7 @@ import numpy as np
 
 from kpbench import registry, software
 from kpbench.errors import KpbenchError, WriteError
+from kpbench.evaluation import modelcheck
 from kpbench.fileio import file_sha256, write_json_atomic
 from kpbench.scoring import measurement, metrics, policies, reading
 from kpbench.scoring.schema import Track, canonical_results, track_of, validate
@@ -44,6 +45,11 @@ class PolicyFile:
 
     sha256: str | None
     problem: str | None = None
+    network: str | None = None  # ``modelcheck.network``: the same for files that differ only in names or metadata
+
+    def marks(self) -> list[str]:
+        """What two policy files share when one is a copy of the other: their bytes, or their network."""
+        return [f"sha256 {self.sha256}"] + ([f"network {self.network}"] if self.network else [])
 
 
 @dataclass
@@ -79,6 +85,9 @@ class Submission:
 class Rejected:
     path: Path
     problems: list[str]
+    # measurement keys of the policies a file refused only for sharing them names: their records
+    # are kept (``measurement.measure_submissions(keep=)``), so a copy of someone's file cannot delete them
+    policies: frozenset[str] = frozenset()
 
 
 @dataclass
@@ -169,9 +178,13 @@ def _reference_problem(path: Path, data: dict, sha256: str, references: Mapping[
     )
 
 
-def load(paths: list[Path], references: Mapping[str, str] | None = None) -> tuple[list[Submission], list[Rejected]]:
+def load(
+    paths: list[Path], references: Mapping[str, str] | None = None, beside: Sequence[Submission] = ()
+) -> tuple[list[Submission], list[Rejected]]:
     """The valid submissions among ``paths``, and the rejected ones with their problems.
-    ``references``: file name -> sha256 of the reference submissions (``read_references``)."""
+    ``references``: file name -> sha256 of the reference submissions (``read_references``).
+    ``beside``: submissions already loaded that these are scored with (the shipped references),
+    whose policy files count as taken (``_copied_policies``)."""
     references = references or {}
     accepted, rejected = [], []
     for path in sorted(paths):
@@ -198,23 +211,138 @@ def load(paths: list[Path], references: Mapping[str, str] | None = None) -> tupl
             rejected.append(Rejected(path, problems))
         else:
             accepted.append(submission)
-    return accepted, rejected
+    copies = _copied_policies(accepted, beside)
+    for path, problem in _borrowed_names(accepted, beside).items():
+        copies.setdefault(path, []).append(problem)
+    rejected += [Rejected(s.path, copies[s.path], _keys(s)) for s in accepted if s.path in copies]
+    return [s for s in accepted if s.path not in copies], sorted(rejected, key=lambda r: r.path)
+
+
+def _keys(submission: Submission) -> frozenset[str]:
+    """The measurement keys of the readable policies ``submission`` ships."""
+    return frozenset(
+        measurement.key(task_id, p.sha256)
+        for task_id, files in submission.policies.items()
+        for p in files
+        if p is not None and p.sha256 is not None
+    )
+
+
+def _team(submission: Submission) -> tuple[str, ...]:
+    """The authors of a submission as compared between files (``comparable`` names, sorted)."""
+    return tuple(sorted(comparable(a) for a in submission.data.get("authors", []) if isinstance(a, str)))
+
+
+def comparable(text: str) -> str:
+    """``text`` as two names are compared: NFKD-decomposed, format and combining characters
+    (accents too) dropped, casefolded, spaces collapsed (so "PPO\u00ad (rsl-rl)" is "ppo (rsl-rl)"). Letters
+    of other scripts that look alike (a Cyrillic ER for a P) stay different."""
+    import unicodedata
+
+    kept = "".join(c for c in unicodedata.normalize("NFKD", text) if unicodedata.category(c) not in ("Cf", "Mn", "Me"))
+    return " ".join(kept.casefold().split())
+
+
+def _borrowed_names(accepted: Sequence[Submission], beside: Sequence[Submission]) -> dict[Path, str]:
+    """Why a submission is refused for the method name of a kpbench reference entry (compared
+    as ``comparable`` names): the published board marks no row as the reference, so a
+    reader would take it for kpbench's own."""
+    ours = {comparable(s.data.get("method", "")): s for s in [*beside, *accepted] if s.is_reference}
+    found = {}
+    for submission in accepted:
+        if not comparable(submission.data.get("method", "")):
+            found[submission.path] = f"{submission.path.name}: method: shows no visible character; name your method"
+            continue
+        reference = ours.get(comparable(submission.data.get("method", "")))
+        if reference is not None and not submission.is_reference:
+            found[submission.path] = (
+                f"{submission.path.name}: method: {submission.data['method']!r} is the name of kpbench's reference "
+                f"entry ({reference.path.name}); name your method so that readers can tell them apart"
+            )
+    return found
+
+
+def _copied_policies(accepted: Sequence[Submission], beside: Sequence[Submission]) -> dict[Path, list[str]]:
+    """Why a submission is refused for shipping a policy file (by sha256) that another submission
+    ships too: a measurement is keyed by the policy's sha256, so a byte copy of someone else's
+    policy would rank on their measurement. A reference submission keeps its files; anyone
+    else's copy of them is refused, and two other submissions sharing a file are both refused,
+    each naming the other. One file's identical copies (same content sha256) are one submission."""
+    owners: dict[str, dict[str, Submission]] = {}  # mark (sha256 or network) -> file sha256 -> submission
+    where: dict[tuple[Path, str], str] = {}  # (submission path, mark) -> "results.TASK seed N"
+    tasks: dict[tuple[Path, str], set[str]] = {}  # (submission path, mark) -> the tasks it is shipped for
+    for submission in [*beside, *accepted]:
+        for task_id, files in submission.policies.items():
+            for entry, policy in zip(submission.results[task_id]["seeds"], files):
+                if policy is not None and policy.sha256 is not None:
+                    for mark in policy.marks():
+                        owners.setdefault(mark, {}).setdefault(submission.sha256, submission)
+                        where.setdefault((submission.path, mark), f"results.{task_id} seed {entry['seed']}")
+                        tasks.setdefault((submission.path, mark), set()).add(task_id)
+    found: dict[Path, list[str]] = {}
+    given = {id(s) for s in accepted}
+    told: set[tuple[Path, str]] = set()  # (submission path, "results.TASK seed N") already refused
+    for mark, sharing in owners.items():
+        for submission in sharing.values():
+            # one team's files may share policies for other tasks (textured-trained policies
+            # evaluated on held-out textures in a file split off to stay within the budget), never
+            # for the same task (that would rank on the other file's measurement, whoever the
+            # authors claim to be); a reference's may not be shared by anyone else
+            others = [
+                o
+                for o in sharing.values()
+                if o is not submission
+                and (
+                    o.is_reference
+                    or _team(o) != _team(submission)
+                    or tasks[(o.path, mark)] & tasks[(submission.path, mark)]
+                )
+            ]
+            if not others or submission.is_reference or id(submission) not in given:
+                continue
+            other = next((o for o in others if o.is_reference), others[0])
+            why = (
+                "a copy of a kpbench reference policy; a submission ranks its own training runs"
+                if other.is_reference
+                else "one policy belongs to one submission: remove it from one of them"
+            )
+            kind, digest = mark.split(" ")
+            what = "its policy" if kind == "sha256" else "its policy's network (the same but for names or metadata)"
+            problem = (
+                f"{submission.path.name}: {where[(submission.path, mark)]}: {what} ({kind} {digest[:12]}...) "
+                f"is also shipped by {other.path.name} ({where[(other.path, mark)]}): {why}"
+            )
+            if (submission.path, where[(submission.path, mark)]) not in told:  # one problem per seed
+                told.add((submission.path, where[(submission.path, mark)]))
+                found.setdefault(submission.path, []).append(problem)
+    return found
 
 
 def _policy_files(submission: Submission) -> dict[str, list[PolicyFile | None]]:
     """Each result's seeds' policy files (read once here, for their sha256)."""
     found: dict[str, list[PolicyFile | None]] = {}
+    seen: dict[str, PolicyFile] = {}  # path -> its file: a path named by many seeds is read once
     for task_id, result in submission.results.items():
         files: list[PolicyFile | None] = []
         for entry in result["seeds"]:
             if "policy" not in entry:
                 files.append(None)
                 continue
+            if entry["policy"] in seen:
+                files.append(seen[entry["policy"]])
+                continue
             try:
                 data = policies.read_policy(submission.path, entry["policy"], submission.is_reference)
-                files.append(PolicyFile(hashlib.sha256(data).hexdigest()))
             except policies.PolicyPathError as error:
-                files.append(PolicyFile(None, str(error)))
+                files.append(seen.setdefault(entry["policy"], PolicyFile(None, str(error))))
+                continue
+            try:
+                fingerprint = modelcheck.network(data)
+            except modelcheck.ModelError:  # its measurement says why it cannot run
+                fingerprint = None
+            files.append(
+                seen.setdefault(entry["policy"], PolicyFile(hashlib.sha256(data).hexdigest(), network=fingerprint))
+            )
         found[task_id] = files
     return found
 
@@ -231,12 +359,19 @@ def _work_problems(submission: Submission) -> list[str]:
         for entry, policy in zip(seeds, files):
             if policy is None or policy.sha256 is None:
                 continue
-            if policy.sha256 in first:
-                found.append(
-                    f"{name}: results.{task_id}: seeds {first[policy.sha256]} and {entry['seed']} ship the "
-                    "same policy file (one sha256); a seed is an independent training run: ship each seed's own"
+            shared = next((mark for mark in policy.marks() if mark in first), None)
+            if shared is not None:
+                what = (
+                    "policy file (one sha256)"
+                    if shared.startswith("sha256")
+                    else "network (files that differ only in names or metadata)"
                 )
-            first.setdefault(policy.sha256, entry["seed"])
+                found.append(
+                    f"{name}: results.{task_id}: seeds {first[shared]} and {entry['seed']} ship the "
+                    f"same {what}; a seed is an independent training run: ship each seed's own"
+                )
+            for mark in policy.marks():
+                first.setdefault(mark, entry["seed"])
     episodes = len(submission.measurements_needed()) * measurement.DEFAULT_PLAN.most
     if episodes > BUDGET_EPISODES and not submission.is_reference:
         found.append(

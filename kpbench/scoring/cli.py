@@ -37,6 +37,8 @@ def run(
     limits=None,
     tasks: list[str] | None = None,
     references: bool = True,
+    retry_failures: bool = False,
+    fresh: int = 0,
 ) -> None:
     """Scores ``files`` (default: every JSON in ``submissions``, default ``leaderboard/submissions``)
     into the board at ``out`` (default: the folder above ``submissions``). Given ``files`` and no
@@ -59,10 +61,14 @@ def run(
         raise KpbenchError(f"--reps must be positive, got {reps}")
     if sample is not None and (sample <= 0 or not audit):
         raise KpbenchError(f"--sample needs --audit and a positive count, got {sample}")
+    if fresh and (fresh < 0 or fresh > 1000 or not audit):
+        raise KpbenchError(f"--fresh needs --audit and a count of 1 to 1000 episodes, got {fresh}")
     if not references and not files:
         raise KpbenchError("--no-references leaves the shipped references out of a check of FILES; give files")
     if tasks and not measure:
         raise KpbenchError("--task picks what --measure measures; add --measure")
+    if retry_failures and not measure:
+        raise KpbenchError("--retry-failures measures again the policies that failed; add --measure")
     if tasks:
         from kpbench import registry
 
@@ -73,17 +79,19 @@ def run(
     paths = [Path(f) for f in files] or sorted(folder.glob("*.json"))
     if not paths:
         raise KpbenchError(f"no submissions given and none in {folder} (pass files or --submissions DIR)")
-    accepted, rejected = board.load(paths, board.read_references(board.references_path(folder)))
+    shipped = reference.shipped() if files and references else None
+    accepted, rejected = board.load(
+        paths, board.read_references(board.references_path(folder)), shipped.submissions if shipped else ()
+    )
     for r in rejected:
         for problem in r.problems:
             print(f"rejected: {problem}", file=sys.stderr)
     records = measurement.load(folder.parent)
     if audit:
-        _audit(accepted, records, sample, folder.parent)
+        _audit(accepted, records, sample, folder.parent, fresh)
         return
     if not check_only:
         records = measurement.load(out_dir).merged(records)
-    shipped = reference.shipped() if files and references else None
     if shipped is not None:  # their records too: a policy they measured is not measured again
         records = records.merged(shipped.records)
     if measure:
@@ -96,6 +104,8 @@ def run(
                 limits or _default_limits(),
                 prune=not files,
                 tasks=tasks,
+                retry_failures=retry_failures,
+                keep=frozenset().union(*(r.policies for r in rejected)),
             )
     scoring = list(accepted)
     if shipped is not None:  # a reference file given itself is scored once, as given
@@ -132,10 +142,10 @@ def _default_limits():
     return sandbox.DEFAULT_LIMITS
 
 
-def _audit(accepted, records, sample: int | None, folder: Path) -> None:
+def _audit(accepted, records, sample: int | None, folder: Path, fresh: int = 0) -> None:
     from kpbench.scoring import audit
 
-    findings = audit.audit(accepted, records, sample)
+    findings = audit.audit(accepted, records, sample, fresh=fresh)
     for finding in findings:
         print(f"audit: {finding}", file=sys.stderr)
     checked = len(records.measurements)
@@ -143,7 +153,8 @@ def _audit(accepted, records, sample: int | None, folder: Path) -> None:
         bad = len({f.key for f in findings})
         raise AuditFailed(f"{bad} of {checked} measurement record(s) in {folder} fail the audit (reasons above)")
     what = "every recorded episode" if sample is None else f"a sample of {sample} episode(s)"
-    print(f"audit: {checked} measurement record(s) pass the checks; {what} re-run and reproduced")
+    also = f"; {fresh} episode(s) on fresh seeds agree with each audited record" if fresh else ""
+    print(f"audit: {checked} measurement record(s) pass the checks; {what} re-run and reproduced{also}")
 
 
 def _score(args: argparse.Namespace) -> None:
@@ -157,6 +168,8 @@ def _score(args: argparse.Namespace) -> None:
         args.sample,
         tasks=args.task,
         references=not args.no_references,
+        retry_failures=args.retry_failures,
+        fresh=args.fresh,
     )
 
 
@@ -204,6 +217,12 @@ def add_commands(commands) -> None:
         "is unchanged",
     )
     p.add_argument(
+        "--retry-failures",
+        action="store_true",
+        help="with --measure, measure again the policies whose measurement failed (by default a failure stands "
+        "while the policy file is unchanged: a policy that fails on purpose gets no second draw of seeds)",
+    )
+    p.add_argument(
         "--task",
         action="append",
         metavar="ID",
@@ -226,6 +245,14 @@ def add_commands(commands) -> None:
         type=int,
         metavar="N",
         help="with --audit, re-run only N recorded episodes drawn at random (default: all of them)",
+    )
+    p.add_argument(
+        "--fresh",
+        type=int,
+        default=0,
+        metavar="N",
+        help="with --audit, also run each audited record's policy for N episodes on seeds drawn now, whose "
+        "mean must agree with the record's (catches genuine episodes on seeds picked after the fact)",
     )
     p.add_argument(
         "--reps",

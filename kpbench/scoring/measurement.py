@@ -18,12 +18,13 @@ Records (``MEASUREMENTS_FILE``, ``leaderboard/measurements.json``) are keyed by 
 id and the policy's sha256 (``key``): a stored measurement is reused while the policy file is
 unchanged, whatever else its submission changes, and ``kpbench score`` never redraws one. The
 board's tasks take no ``kpbench.make`` options (a submission names task ids only), so the key
-needs none. A policy that cannot be run is recorded under ``failures`` with its reason, and is
-tried again by the next ``kpbench score --measure``.
+needs none. A policy that cannot be run is recorded under ``failures`` with its reason; the
+failure stands while the policy file is unchanged (``--retry-failures`` tries it again).
 """
 
 from __future__ import annotations
 
+import contextlib
 import datetime
 import hashlib
 import math
@@ -38,7 +39,7 @@ import numpy as np
 from kpbench import software, timing
 from kpbench.errors import KpbenchError, WriteError
 from kpbench.evaluation import MEASUREMENT_SEEDS, draw_seeds
-from kpbench.fileio import write_json_atomic
+from kpbench.fileio import exclusive_lock, write_json_atomic
 from kpbench.scoring import reading, sandbox
 
 if TYPE_CHECKING:
@@ -166,12 +167,15 @@ FIELDS = {
 }
 
 
-def problems(name: str, record: Any) -> list[str]:
+def problems(name: str, record: Any, plan: Plan | None = None) -> list[str]:
     """What is wrong with the record stored under ``name`` as a measurement could have made it
     (empty if nothing): the fields and their types, the key, seeds distinct and in range,
-    returns in [0, 1000], the episode count the record's plan gives for its returns, and its
-    mean and standard error exactly as its returns give them. A record edited by hand passes
-    these only if it is consistent; ``audit`` re-runs its episodes."""
+    returns in [0, 1000], its plan kpbench's (``plan``, default ``DEFAULT_PLAN``: a record that
+    declares a plan of its own, say one episode, is not a measurement the board ranks), the
+    episode count that plan gives for its returns, and its mean and standard error exactly as
+    its returns give them. A record edited by hand passes these only if it is consistent;
+    ``audit`` re-runs its episodes."""
+    plan = plan or DEFAULT_PLAN
     from kpbench import registry
     from kpbench.scoring.schema import built_in_problem
 
@@ -204,12 +208,11 @@ def problems(name: str, record: Any) -> list[str]:
         return [*found, f"returns: none, or not all numbers in [0, {MAX_RETURN:.0f}]"]
     if not len(seeds) == len(returns) == record["episodes"]:
         found.append(f"{len(seeds)} seeds, {len(returns)} returns, episodes {record['episodes']}")
-    try:
-        plan = Plan(**record["plan"])
-        if plan.first < 1 or plan.batch < 1 or plan.most < plan.first:
-            raise ValueError
-    except (TypeError, ValueError):
-        return [*found, f"plan: {record['plan']!r} is no plan; re-measure with {MEASURE}"]
+    if record["plan"] != asdict(plan):
+        return [
+            *found,
+            f"plan: {str(record['plan'])[:80]} is not kpbench's plan {asdict(plan)}; re-measure with {MEASURE}",
+        ]
     if plan.episodes(returns) != len(returns):
         found.append(f"{len(returns)} episodes, where its plan runs {plan.episodes(returns)} for these returns")
     if record["mean"] != float(np.mean(returns)):
@@ -228,6 +231,27 @@ def path(folder: str | os.PathLike) -> Path:
     return Path(folder) / MEASUREMENTS_FILE
 
 
+def lock_path(folder: str | os.PathLike) -> Path:
+    """The lock file beside ``folder``'s measurement file, held while it is read and rewritten."""
+    return Path(folder) / f".{MEASUREMENTS_FILE}.lock"
+
+
+def _cannot_record(folder: str | os.PathLike, error: OSError) -> WriteError:
+    return WriteError(f"cannot record measurements in {folder} ({error.strerror or error}); give another --out")
+
+
+@contextlib.contextmanager
+def _locked(folder: str | os.PathLike):
+    """``folder``'s measurement lock held for the block; a folder that cannot hold the lock (a
+    file in its place, no permission) is a ``WriteError`` naming it, not a traceback."""
+    with contextlib.ExitStack() as stack:
+        try:
+            stack.enter_context(exclusive_lock(lock_path(folder)))
+        except OSError as error:
+            raise _cannot_record(folder, error) from None
+        yield
+
+
 @dataclass
 class Records:
     """The measurements (key -> record) and the policies that could not be measured (key ->
@@ -239,6 +263,22 @@ class Records:
     def merged(self, other: Records) -> Records:
         """These records, with ``other``'s added where it has keys these lack."""
         return Records({**other.measurements, **self.measurements}, {**other.failures, **self.failures})
+
+    def recorded(self, folder: str | os.PathLike, name: str) -> Records:
+        """Writes this measurement ``name`` (or failure) into ``folder``'s measurement file as
+        it is there now, under its lock: two ``kpbench score --measure --task`` runs on one board
+        (one per core) add to each other's records rather than overwrite them. Returns the file's
+        records with those held only here added (the file's win: another run may have measured
+        a key again since these were loaded)."""
+        with _locked(folder):
+            current = load(folder)
+            for mine, theirs in ((self.measurements, current.measurements), (self.failures, current.failures)):
+                if name in mine:
+                    theirs[name] = mine[name]
+                else:
+                    theirs.pop(name, None)
+            current.save(folder)
+        return current.merged(self)
 
     def save(self, folder: str | os.PathLike) -> None:
         """Writes the records to ``folder``'s measurement file, sorted by key."""
@@ -281,51 +321,114 @@ def measure_submissions(
     log: Callable[[str], None] = print,
     prune: bool = False,
     tasks: Sequence[str] | None = None,
+    retry_failures: bool = False,
+    keep: frozenset[str] = frozenset(),
 ) -> Records:
     """Measures every (task, policy sha256) of ``submissions`` that ``records`` lacks a sound
-    measurement of, each once however many results name it; returns the updated records,
-    written to ``out`` after each measurement (an interrupted run keeps what it finished).
-    Failures are tried again. With ``prune`` (the whole board), records no submission names
-    any more are dropped. ``tasks`` (canonical ids): measure only their results (a board's
-    worth of measurements can be made in parts). ``board.load`` has refused beforehand any
-    submission over the budget."""
-    from kpbench.scoring import policies
+    measurement of, each once however many results name it, in results whose every seed ships a
+    readable policy (one that does not is listed, claimed, and ranked nowhere); returns the
+    updated records, written to ``out`` after each measurement (an interrupted run keeps what it
+    finished). A failure stands while the policy file is unchanged (a policy that raised on
+    seeing a bad episode coming would otherwise be measured again on fresh seeds until it was
+    lucky); ``retry_failures`` tries them again (after a fault of the machine's). With
+    ``prune`` (the whole board), records no submission names any more are dropped, except
+    those in ``keep`` (the policies of files refused only for sharing them). ``tasks``
+    (canonical ids): measure only their results (a board's worth of measurements can be made in
+    parts). ``board.load`` has refused beforehand any submission over the budget."""
 
     wanted: dict[str, tuple[Submission, str, str]] = {}  # key -> a submission shipping it, task, path
+    named: set[str] = set(keep)  # every policy a submission names (what ``prune`` keeps)
     for submission in submissions:
         for task_id, result in submission.results.items():
-            for entry, policy in zip(result["seeds"], submission.policies.get(task_id, [])):
-                if policy is not None and policy.sha256 is not None:
-                    wanted.setdefault(key(task_id, policy.sha256), (submission, task_id, entry["policy"]))
-    kept = {k: r for k, r in records.measurements.items() if not prune or k in wanted}
-    records = Records(kept, {k: r for k, r in records.failures.items() if k in wanted})
+            files = submission.policies.get(task_id, [])
+            named |= {key(task_id, p.sha256) for p in files if p is not None and p.sha256 is not None}
+            if len(files) != len(result["seeds"]) or any(p is None or p.sha256 is None for p in files):
+                continue  # a seed without a readable policy: the result ranks nowhere, so none of it is run
+            for entry, policy in zip(result["seeds"], files):
+                wanted.setdefault(key(task_id, policy.sha256), (submission, task_id, entry["policy"]))
+    kept = {k: r for k, r in records.measurements.items() if not prune or k in named}
+    records = Records(kept, {k: r for k, r in records.failures.items() if k in named})
     to_do = [
         k
         for k in sorted(wanted)
         if (tasks is None or wanted[k][1] in tasks)
-        and (k not in records.measurements or problems(k, records.measurements[k]))
+        and (k not in records.measurements or problems(k, records.measurements[k], plan))
+        and (k not in records.failures or retry_failures)
     ]
     done = sum(k in records.measurements for k in wanted)
+    with _locked(out):  # a folder that cannot take the records fails here, before any episode runs
+        pass
     log(f"measure: {done} of {len(wanted)} policies measured already; {len(to_do)} to measure now")
     for name in to_do:
-        submission, task_id, policy_path = wanted[name]
-        sha256 = name.rsplit("/", 1)[1]
-        try:
-            policy = policies.read_policy(submission.path, policy_path, submission.is_reference)
-            if hashlib.sha256(policy).hexdigest() != sha256:
-                raise policies.PolicyPathError(f"{policy_path}: changed while the board was built; run it again")
-            record = measure(task_id, sha256, sandboxed(task_id, policy, limits), plan)
-        except (policies.PolicyPathError, sandbox.SandboxError) as error:
-            records.failures[name] = {"task": task_id, "policy_sha256": sha256, "error": str(error), "at": now()}
-            records.measurements.pop(name, None)
-            log(f"measure {submission.path.name} {task_id} {policy_path}: failed: {error}")
-        else:
-            records.measurements[name] = record
-            records.failures.pop(name, None)
-            log(
-                f"measure {submission.path.name} {task_id} {policy_path}: {record['mean']:.1f} "
-                f"± {record['standard_error']:.1f} over {record['episodes']} episodes"
+        with _claimed(out, name) as mine:
+            if mine and not _measured_meanwhile(out, name, plan):
+                records = _measure_one(records, wanted[name], name, plan, limits, log).recorded(out, name)
+            else:
+                log(f"measure {wanted[name][1]} {wanted[name][2]}: measured by another run; left to it")
+    with _locked(out):
+        final = load(out).merged(records)  # the file's records win: another run may have measured since
+        if prune:
+            final = Records(
+                {k: r for k, r in final.measurements.items() if k in named},
+                {k: r for k, r in final.failures.items() if k in named},
             )
-        records.save(out)
-    records.save(out)
+        final.save(out)
+    return final
+
+
+@contextlib.contextmanager
+def _claimed(folder: str | os.PathLike, name: str):
+    """Whether this run may measure ``name`` now: a non-blocking ``flock`` on a file of its own
+    beside the records, held while it is measured, so that two runs on one board share the work
+    out rather than both measure it. The lock ends with the process however it ends."""
+    import fcntl
+
+    claims = Path(folder) / ".measuring"
+    try:
+        claims.mkdir(exist_ok=True)
+        descriptor = os.open(
+            claims / f"{hashlib.sha256(name.encode()).hexdigest()[:32]}.lock", os.O_RDWR | os.O_CREAT, 0o644
+        )
+    except OSError as error:
+        raise _cannot_record(folder, error) from None
+    try:
+        try:
+            fcntl.flock(descriptor, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            yield False
+            return
+        yield True
+    finally:
+        os.close(descriptor)
+
+
+def _measured_meanwhile(folder: str | os.PathLike, name: str, plan: Plan) -> bool:
+    """Whether another run recorded a sound measurement of ``name`` since this one loaded the records."""
+    with _locked(folder):
+        record = load(folder).measurements.get(name)
+    return record is not None and not problems(name, record, plan)
+
+
+def _measure_one(records: Records, wanted: tuple, name: str, plan: Plan, limits, log) -> Records:
+    """``records`` with ``name`` measured (or its failure), logged."""
+    from kpbench.scoring import policies
+
+    submission, task_id, policy_path = wanted
+    sha256 = name.rsplit("/", 1)[1]
+    try:
+        policy = policies.read_policy(submission.path, policy_path, submission.is_reference)
+        if hashlib.sha256(policy).hexdigest() != sha256:
+            raise policies.PolicyPathError(f"{policy_path}: changed while the board was built; run it again")
+        record = measure(task_id, sha256, sandboxed(task_id, policy, limits), plan)
+    except (policies.PolicyPathError, sandbox.SandboxError) as error:
+        records.failures[name] = {"task": task_id, "policy_sha256": sha256, "error": str(error), "at": now()}
+        records.measurements.pop(name, None)
+        log(f"measure {submission.path.name} {task_id} {policy_path}: failed: {error}")
+    else:
+        records.measurements[name] = record
+        records.failures.pop(name, None)
+        log(
+            f"measure {submission.path.name} {task_id} {policy_path}: {record['mean']:.1f} "
+            f"± {record['standard_error']:.1f} over {record['episodes']} episodes"
+        )
     return records

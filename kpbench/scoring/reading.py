@@ -30,12 +30,18 @@ class UnreadableSubmission(KpbenchError, ValueError):
 
 
 def read_bytes(path: Path) -> bytes:
-    """The file's bytes; refuses anything but a regular file of at most ``MAX_FILE_BYTES``."""
+    """The file's bytes; refuses anything but a regular file of at most ``MAX_FILE_BYTES``, and a
+    symlink (its target would be read from wherever it points, and the board's list of rejected
+    files would tell whether some path outside the folder exists)."""
     try:
-        # stat first: opening a FIFO or a device would block or never end
-        if not stat.S_ISREG(os.stat(path).st_mode):
+        # lstat first: opening a FIFO or a device would block or never end
+        mode = os.lstat(path).st_mode
+        if stat.S_ISLNK(mode):
+            raise UnreadableSubmission("a symlink; submit the file itself")
+        if not stat.S_ISREG(mode):
             raise UnreadableSubmission("not a regular file; submit a plain JSON file")
-        with open(path, "rb") as handle:
+        descriptor = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
+        with open(descriptor, "rb") as handle:
             raw = handle.read(MAX_FILE_BYTES + 1)
     except OSError as error:
         raise UnreadableSubmission(f"cannot be read ({error.strerror or error})") from None

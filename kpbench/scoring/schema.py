@@ -137,6 +137,19 @@ def _shown(value: Any) -> str:
 _NOT_ONE_LINE = re.compile(r"[\x00-\x1f\x7f-\x9f\u2028\u2029]")
 
 
+# Characters that change how the text around them shows without showing themselves: bidi
+# embeddings, overrides and isolates (a reversed method name), zero-width spaces and joiners,
+# direction marks and the byte-order mark.
+_INVISIBLE = re.compile(r"[\u200b-\u200f\u202a-\u202e\u2060-\u2069\ufeff]")
+
+
+def _invisible(character: str) -> bool:
+    """Unicode's format characters (soft hyphen, tags, bidi marks...) and blank letters (Hangul fillers)."""
+    import unicodedata
+
+    return unicodedata.category(character) == "Cf" or character in "\u115f\u1160\u3164\uffa0"
+
+
 def _key(name: str) -> str:
     """A task id as a problem's field names it: as given, or quoted and cut short if unusual."""
     return name if len(name) <= MAX_ID_LENGTH and not _NOT_ONE_LINE.search(name) else _shown(name)
@@ -147,6 +160,11 @@ def _text_problem(value: str, limit: int, one_line: bool = True) -> str | None:
         return f"{len(value):,} characters; at most {limit:,}"
     if one_line and _NOT_ONE_LINE.search(value):
         return "must be one line: no newlines, tabs or other control characters"
+    if found := next((c for c in value if _INVISIBLE.match(c) or _invisible(c)), None):
+        return (
+            f"holds U+{ord(found):04X}, an invisible or direction-changing character (the board would "
+            "show other text than the file reads); remove it"
+        )
     try:
         value.encode("utf-8")
     except UnicodeEncodeError:  # a lone surrogate (JSON's "\ud800"): the board could not write it
@@ -332,8 +350,10 @@ def _validate_seed(entry: Any, seen: set, problem) -> None:
         problem("seed", f"duplicate seed {_shown(seed)}; each training seed once")
     else:
         seen.add(seed)
-    if value is None:
+    if "return" not in entry:
         pass  # the claim is optional: the board ranks its own measurement
+    elif value is None:
+        problem("return", "must be a number, got null; leave the field out to claim nothing")
     elif not isinstance(value, (int, float)) or isinstance(value, bool):
         problem("return", f"must be a number, got {_shown(value)}")
     elif isinstance(value, float) and math.isnan(value):

@@ -8,6 +8,17 @@ import pytest
 from kpbench import registry
 from kpbench.scoring import board, measurement
 
+# two episodes, one worker start: for tests that run real measurements (``small_plan`` makes it the board's)
+PLAN = measurement.Plan(first=2, batch=1, target_se=1e9, most=2)
+
+
+@pytest.fixture
+def small_plan(monkeypatch):
+    """Makes ``PLAN`` kpbench's plan for the test: the board ranks only records made under
+    kpbench's plan, and a test's two-episode measurements are not."""
+    monkeypatch.setattr(measurement, "DEFAULT_PLAN", PLAN)
+    return PLAN
+
 
 def submission(method="PPO", results=None, steps=1_000_000, **extra) -> dict:
     """A valid submission: ``results`` maps task ids to per-seed returns."""
@@ -57,11 +68,11 @@ def reference(write):
     return reference
 
 
-def constant_record(task_id: str, sha256: str, mean: float, episodes: int = 3) -> dict:
-    """A measurement record of a policy whose every episode returns ``mean``, under a plan of
-    ``episodes`` episodes: consistent, as a measurement makes it (the board's tests need no run)."""
-    plan = measurement.Plan(first=episodes, most=episodes)
-    return measurement.measure(task_id, sha256, lambda seeds: np.full(len(seeds), float(mean)), plan)
+def constant_record(task_id: str, sha256: str, mean: float) -> dict:
+    """A measurement record of a policy whose every episode returns ``mean``, under kpbench's plan
+    (30 episodes for a steady policy): consistent, as a measurement makes it (the board's tests
+    need no run)."""
+    return measurement.measure(task_id, sha256, lambda seeds: np.full(len(seeds), float(mean)))
 
 
 @pytest.fixture

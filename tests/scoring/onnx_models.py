@@ -121,3 +121,34 @@ HOSTILE = {
     "endless_loop": endless_loop,
     "huge_allocation": huge_allocation,
 }
+
+
+def batch_aware(threshold: int = 30) -> bytes:
+    """actions = obs @ W + (batch >= ``threshold``): would act one way in a measurement's batch
+    of 30 episodes and another under ``kpbench evaluate`` (10) or an audit's re-run (1)."""
+    constants = [
+        numpy_helper.from_array(np.array([v], np.int64), n) for n, v in [("zero", 0), ("one", 1), ("big", threshold)]
+    ]
+    nodes = [
+        helper.make_node("Shape", ["obs"], ["shape"]),
+        helper.make_node("Slice", ["shape", "zero", "one"], ["batch"]),
+        helper.make_node("GreaterOrEqual", ["batch", "big"], ["measured"]),
+        helper.make_node("Cast", ["measured"], ["offset"], to=TensorProto.FLOAT),
+        helper.make_node("MatMul", ["obs", "weights"], ["linear"]),
+        helper.make_node("Add", ["linear", "offset"], ["actions"]),
+    ]
+    return _model(nodes, [_weights(0.0), *constants])
+
+
+def row_mixing() -> bytes:
+    """actions = the batch's mean observation @ W: each episode's actions would depend on the
+    other episodes run beside it."""
+    nodes = [
+        helper.make_node("ReduceMean", ["obs", "axis"], ["mean"], keepdims=1),
+        helper.make_node("Mul", ["obs", "nought"], ["zeros"]),
+        helper.make_node("Add", ["mean", "zeros"], ["spread"]),  # the mean, broadcast back to (batch, 17)
+        helper.make_node("MatMul", ["spread", "weights"], ["actions"]),
+    ]
+    axis = numpy_helper.from_array(np.array([0], np.int64), "axis")
+    nought = numpy_helper.from_array(np.zeros(1, np.float32), "nought")
+    return _model(nodes, [_weights(0.1), axis, nought])

@@ -9,7 +9,7 @@ import pytest
 from kpbench import registry
 from kpbench.cli import main
 from kpbench.errors import KpbenchError
-from kpbench.scoring import board, measurement, metrics
+from kpbench.scoring import board, measurement, metrics, sandbox
 from kpbench.scoring import cli as scoring_cli
 
 from .conftest import load, submission
@@ -291,3 +291,150 @@ def test_a_plug_in_s_task_is_no_track(write, monkeypatch):
         "plugin.json: results.walker-heights-v0.task: walker-heights-v0 is a plug-in's task (observation 'heights'); "
         "the board ranks kpbench's built-in tasks only (`kpbench list`)"
     ]
+
+
+def test_a_byte_copy_of_another_submission_s_policy_is_refused_naming_whose_it_is(measured, write, tmp_path):
+    ppo = measured("ppo.json", submission("PPO"), is_reference=True)
+    copy = submission("Copy", {"walker-joints-v0": [999.0, 999.0, 999.0]})
+    for entry in copy["results"]["walker-joints-v0"]["seeds"]:  # the reference's own files, renamed
+        entry["policy"] = f"copied-{entry['seed']}.onnx"
+        write(entry["policy"], (tmp_path / "submissions" / f"ppo-walker-joints-v0-{entry['seed']}.onnx").read_bytes())
+    theirs = submission("T", {"cheetah-joints-v0": [1.0] * 3}, authors=["T. Theirs"])
+    mine = submission("M", {"cheetah-joints-v0": [2.0] * 3}, authors=["M. Mine"])
+    for name, data in (("theirs", theirs), ("mine", mine)):  # two others sharing one file (seed 1's)
+        for entry in data["results"]["cheetah-joints-v0"]["seeds"]:
+            entry["policy"] = f"{name}-{entry['seed']}.onnx"
+            write(entry["policy"], f"{name} {entry['seed']}".encode() if entry["seed"] != 1 else b"one policy")
+    paths = [ppo, write("copy.json", copy), write("theirs.json", theirs), write("mine.json", mine)]
+    accepted, rejected = load(*paths)
+    assert [s.path.name for s in accepted] == ["ppo.json"]
+    problems = {r.path.name: r.problems for r in rejected}
+    assert len(problems["copy.json"]) == 3 and all(
+        "is also shipped by ppo.json (results.walker-joints-v0 seed" in p
+        and "a copy of a kpbench reference policy" in p
+        for p in problems["copy.json"]
+    )
+    assert "also shipped by theirs.json" in problems["mine.json"][0]
+    assert "also shipped by mine.json" in problems["theirs.json"][0]
+    # scored beside the shipped references, a copy of a shipped reference policy is refused as well
+    _, (refused,) = board.load([paths[1]], beside=accepted)
+    assert "a copy of a kpbench reference policy" in refused.problems[0]
+
+
+def test_a_record_measured_under_a_plan_of_its_own_ranks_nowhere(measured, tmp_path):
+    accepted, _ = load(measured("m.json", submission("M", {"walker-joints-v0": [500.0] * 3})))
+    records = measurement.load(tmp_path)
+    name = sorted(records.measurements)[0]
+    task_id, sha256 = records.measurements[name]["task"], records.measurements[name]["policy_sha256"]
+    # one episode of 999, consistent in every field, under the one-episode plan it declares
+    one = measurement.measure(
+        task_id, sha256, lambda seeds: np.full(len(seeds), 999.0), measurement.Plan(1, 1, 10.0, 1)
+    )
+    assert measurement.problems(name, one, measurement.Plan(1, 1, 10.0, 1)) == []
+    records.measurements[name] = one
+    scored = board.score(accepted, records, reps=20)
+    assert not scored.tracks and "is not kpbench's plan" in scored.unmeasured[0].reason
+
+
+def test_a_copy_of_someone_s_policy_cannot_delete_their_measurements(measured, write, tmp_path):
+    measured("victim.json", submission("Victim", {"walker-joints-v0": [500.0] * 3}))
+    before = measurement.load(tmp_path).measurements
+    griefer = submission("Griefer", {"walker-joints-v0": [1.0] * 3}, authors=["G. Griefer"])
+    for entry in griefer["results"]["walker-joints-v0"]["seeds"]:
+        entry["policy"] = f"g{entry['seed']}.onnx"
+        stolen = tmp_path / "submissions" / "victim-walker-joints-v0-0.onnx"  # one of the victim's files
+        write(entry["policy"], stolen.read_bytes() if entry["seed"] == 0 else f"own {entry['seed']}".encode())
+    write("griefer.json", griefer)
+    folder = str(tmp_path / "submissions")
+    nothing = sandbox.Limits(startup_seconds=0, seconds_per_episode=0, memory_bytes=1 << 30)
+    with pytest.raises(scoring_cli.RejectedSubmissions, match="2 submission"):  # both refused, nothing run
+        scoring_cli.run([], measure=True, reps=20, submissions=folder, limits=nothing)
+    assert measurement.load(tmp_path).measurements == before  # kept for when the copy is gone
+
+
+def _renamed(model: bytes, note: str) -> bytes:
+    """``model`` with a new doc string, producer and initializer name: other bytes, the same network."""
+    import onnx
+
+    proto = onnx.load_from_string(model)
+    proto.doc_string, proto.producer_name = note, note
+    old = proto.graph.initializer[0].name
+    proto.graph.initializer[0].name = f"{old}_{note}"
+    for node in proto.graph.node:
+        node.input[:] = [f"{old}_{note}" if i == old else i for i in node.input]
+    return proto.SerializeToString()
+
+
+def test_one_network_under_new_names_is_one_policy_for_the_seeds_and_the_copy_checks(write, tmp_path):
+    from . import onnx_models
+
+    model = onnx_models.linear(0.3)
+    one = submission("One", {"cheetah-joints-v0": [1.0] * 3})
+    for entry in one["results"]["cheetah-joints-v0"]["seeds"]:  # one trained policy as three "seeds"
+        entry["policy"] = f"one-{entry['seed']}.onnx"
+        write(entry["policy"], _renamed(model, f"seed{entry['seed']}"))
+    assert (
+        len({hashlib.sha256((tmp_path / "submissions" / f"one-{i}.onnx").read_bytes()).digest() for i in range(3)}) == 3
+    )
+    _, (refused,) = load(write("one.json", one))
+    assert "seeds 0 and 1 ship the same network (files that differ only in names or metadata)" in refused.problems[0]
+    theirs = submission("T", {"cheetah-joints-v0": [1.0] * 3}, authors=["T. Theirs"])
+    mine = submission("M", {"cheetah-joints-v0": [1.0] * 3}, authors=["M. Mine"])
+    for name, data in (("theirs", theirs), ("mine", mine)):
+        for entry in data["results"]["cheetah-joints-v0"]["seeds"]:
+            entry["policy"] = f"{name}-{entry['seed']}.onnx"
+            scale = 0.1 * entry["seed"] + (0.05 if name == "theirs" else 0.07)
+            shipped = onnx_models.linear(0.9) if entry["seed"] == 2 else onnx_models.linear(scale)
+            write(entry["policy"], _renamed(shipped, name) if name == "mine" else shipped)  # seed 2: theirs, renamed
+    accepted, rejected = load(write("theirs.json", theirs), write("mine.json", mine))
+    problems = {r.path.name: r.problems for r in rejected}
+    assert not accepted and "its policy's network (the same but for names or metadata)" in problems["mine.json"][0]
+    assert "is also shipped by theirs.json (results.cheetah-joints-v0 seed 2)" in problems["mine.json"][0]
+
+
+def test_a_submission_named_as_the_reference_is_refused(measured):
+    ppo = measured("ppo.json", submission("PPO (rsl-rl)"), is_reference=True)
+    twin = measured("twin.json", submission("  ppo  (RSL-RL) ", {"walker-joints-v0": [999.0] * 3}))
+    accepted, (refused,) = load(ppo, twin)
+    assert [s.path.name for s in accepted] == ["ppo.json"]
+    assert refused.problems == [
+        "twin.json: method: '  ppo  (RSL-RL) ' is the name of kpbench's reference entry (ppo.json); name your "
+        "method so that readers can tell them apart"
+    ]
+
+
+def test_one_team_may_split_its_results_over_files_that_share_policies(write, tmp_path):
+    # textured-trained policies, evaluated on held-out textures in a second file to stay in budget
+    first = submission("Team", {"walker-learned-kp-textured-v2": [300.0] * 3})
+    second = submission("Team", {"walker-learned-kp-textured-heldout-v2": [280.0] * 3})
+    for data in (first, second):
+        for entry in next(iter(data["results"].values()))["seeds"]:
+            entry["policy"] = f"t{entry['seed']}.onnx"
+            write(entry["policy"], f"textured {entry['seed']}".encode())
+    second["results"]["walker-learned-kp-textured-heldout-v2"]["trained_on"] = "walker-learned-kp-textured-v2"
+    other = {**second, "authors": ["Someone Else"]}
+    accepted, rejected = load(write("one.json", first), write("two.json", second))
+    assert [s.path.name for s in accepted] == ["one.json", "two.json"] and not rejected
+    _, rejected = load(write("one.json", first), write("other.json", other))
+    assert {r.path.name for r in rejected} == {"one.json", "other.json"}
+
+
+def test_a_reference_s_name_dressed_in_invisible_or_compatibility_characters_is_still_its_name(measured):
+    ppo = measured("ppo.json", submission("PPO (rsl-rl)"), is_reference=True)
+    for i, name in enumerate(["\uff30\uff30\uff2f (rsl-rl)", "PPO\u0301 (rsl-rl)", "P\u034fPO (RSL-RL)"]):
+        twin = measured(f"twin{i}.json", submission(name, {"walker-joints-v0": [999.0] * 3}))
+        _, (refused,) = load(ppo, twin)
+        assert "is the name of kpbench's reference entry" in refused.problems[0], name
+
+
+def test_claiming_the_same_authors_does_not_share_a_policy_for_the_same_task(write, tmp_path):
+    victim = submission("Victim", {"cheetah-joints-v0": [1.0] * 3})
+    for entry in victim["results"]["cheetah-joints-v0"]["seeds"]:
+        entry["policy"] = f"v{entry['seed']}.onnx"
+        write(entry["policy"], f"victim {entry['seed']}".encode())
+    copier = {**victim, "method": "Copier"}  # the same authors, the same files, the same task
+    blank = submission("\u0301\u0302", {"walker-joints-v0": [1.0] * 3})
+    _, rejected = load(write("victim.json", victim), write("copier.json", copier), write("blank.json", blank))
+    problems = {r.path.name: r.problems for r in rejected}
+    assert {"victim.json", "copier.json"} <= set(problems) and "also shipped by" in problems["copier.json"][0]
+    assert problems["blank.json"] == ["blank.json: method: shows no visible character; name your method"]

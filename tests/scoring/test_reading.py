@@ -83,6 +83,21 @@ def test_a_fifo_is_refused_without_being_opened(write, tmp_path):
     assert not accepted and rejected[0].problems == ["fifo.json: not a regular file; submit a plain JSON file"]
 
 
+def test_a_symlinked_submission_is_refused_and_says_nothing_of_its_target(write, tmp_path):
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    (elsewhere / "real.json").write_text(json.dumps(submission("Elsewhere")))
+    links = tmp_path / "submissions"
+    links.mkdir(exist_ok=True)
+    for name, target in [("link.json", elsewhere / "real.json"), ("probe.json", tmp_path / "no-such-file")]:
+        (links / name).symlink_to(target)
+    accepted, rejected = board.load(sorted(links.glob("*.json")))
+    assert not accepted and [r.problems for r in rejected] == [
+        ["link.json: a symlink; submit the file itself"],
+        ["probe.json: a symlink; submit the file itself"],
+    ]
+
+
 def test_problems_quote_little_of_the_file_and_stop_at_fifty(write):
     data = submission()
     data["results"]["walker-joints-v0"]["seeds"] = [{"seed": "x" * 5_000, "return": -1} for _ in range(100)]

@@ -83,8 +83,9 @@ def test_method_names_are_drawn_as_plain_text_in_the_plots(measured, tmp_path):
     intervals = (tmp_path / "plots" / "joints-black-1M-intervals.svg").read_text()
     tasks = (tmp_path / "plots" / "joints-black-1M-tasks.svg").read_text()
     assert "<!-- $\\alert{x}$ -->" in intervals and "<!-- $x^2$ -->" in intervals
-    dollar = get_font(findfont("DejaVu Sans")).get_char_index(ord("$"))
-    assert f'id="DejaVuSans-{dollar:x}"' in intervals  # "$" drawn as a glyph, not read as math
+    dollar = get_font(findfont("DejaVu Sans")).get_char_index(ord("$"))  # glyph ids: its index, or before
+    ids = (f'id="DejaVuSans-{dollar:x}"', f'id="DejaVuSans-{ord("$"):x}"')  # matplotlib 3.8 its code point
+    assert any(i in intervals for i in ids)  # "$" drawn as a glyph, not read as math
     assert all(f"<!-- {name} -->" in tasks for name in (r"$\alert{x}$", "$x^2$", "_hidden"))
 
 

@@ -126,10 +126,10 @@ def test_no_observation_plugin_loads_in_the_worker(tmp_path, monkeypatch):
 @pytest.mark.parametrize(
     ("model", "reason"),
     [
-        ("raising", "Fail: [ONNXRuntimeError]"),
+        ("raising", "[ONNXRuntimeError]"),
         ("list_metadata", "the policy: its kpbench metadata is not a JSON object"),
         ("scalar_output", "gave actions of shape ()"),
-        ("huge_allocation", "allocate"),
+        ("huge_allocation", "alloc"),  # "Failed to allocate" at its first run, or "bad_alloc" as it loads
     ],
 )
 def test_a_hostile_policy_ends_its_worker_only_with_a_one_line_reason(model, reason):

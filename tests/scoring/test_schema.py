@@ -21,6 +21,15 @@ def test_a_claim_is_optional():
     assert validate(data, "ok.json") == []
 
 
+def test_a_null_claim_is_refused_not_shown_as_nan():
+    data = submission()
+    data["results"]["walker-joints-v0"]["seeds"][1]["return"] = None
+    assert validate(data, "null.json") == [
+        "null.json: results.walker-joints-v0.seeds[1].return: must be a number, got null; leave the field out "
+        "to claim nothing"
+    ]
+
+
 def _with(change) -> dict:
     data = copy.deepcopy(submission())
     change(data)
@@ -183,3 +192,20 @@ def test_a_lone_surrogate_in_a_text_field_is_a_problem_not_a_crash(field):
     """JSON allows "\\ud800"; written into the board it raised UnicodeEncodeError."""
     data = _with(lambda d: d.update({field: "ok \ud800"}))
     assert any(f"{field}: holds a lone UTF-16 surrogate" in p for p in validate(data, "s.json"))
+
+
+@pytest.mark.parametrize(
+    ("field", "text"),
+    [
+        ("method", "PPO \u202e)1 elbaT"),
+        ("description", "a\u200bb"),
+        ("method", "\ufeffPPO"),
+        ("method", "rs\u00adl"),  # a soft hyphen
+        ("method", "PPO\U000e0041"),  # a tag character
+        ("method", "PPO \u3164"),  # a Hangul filler, a blank letter
+    ],
+)
+def test_invisible_or_direction_changing_characters_are_refused(field, text):
+    """U+202E showed a method name reversed on the board; a zero-width space hid inside a name."""
+    problems = validate(_with(lambda d: d.update({field: text})), "s.json")
+    assert any(f"{field}: holds U+" in p and "invisible or direction-changing" in p for p in problems), problems
