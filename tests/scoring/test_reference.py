@@ -14,6 +14,9 @@ from kpbench.scoring.reference import submission
 from kpbench.scoring.schema import validate
 from kpbench.version import __version__
 
+from . import onnx_models
+from .conftest import constant_record
+
 SOFTWARE = {"kpbench": "0.1.0", "mujoco": "4.0.1", "dm_control": "1.0.52", "gymnasium": "1.4.0", "torch": "2.13.0"}
 
 
@@ -172,16 +175,34 @@ def _row(out: str, method: str, track: str = "joints · black · 1M") -> list[st
     return [cell.strip() for cell in line.strip("|").split("|")]
 
 
+def _own(folder: Path) -> Path:
+    """A submission outside any leaderboard folder whose three seeds ship policies of its own."""
+    path = _copycat(folder)
+    data = json.loads(path.read_text())
+    data["method"] = "Mine"
+    for entry in data["results"]["cheetah-joints-v0"]["seeds"]:
+        (folder / entry["policy"]).write_bytes(onnx_models.linear(0.05 * (entry["seed"] + 1)))
+    path.write_text(json.dumps(data))
+    return path
+
+
 def test_a_file_checked_outside_a_clone_is_scored_beside_the_shipped_references(tmp_path, monkeypatch, capsys):
     """Outside the clone the entry was shown alone, ranked #1, with P(> PPO joints) "-"."""
-    monkeypatch.chdir(tmp_path)  # no leaderboard/ here
-    mine = _copycat(tmp_path / "mine")
+    monkeypatch.chdir(tmp_path)  # no leaderboard/ here but the measurements of the file's own policies
+    mine = _own(tmp_path / "mine")
+    records = measurement.Records({}, {})
+    for seed in range(COPIED_SEEDS):
+        sha256 = file_sha256(tmp_path / "mine" / f"mine-{seed}.onnx")
+        records.measurements[measurement.key("cheetah-joints-v0", sha256)] = constant_record(
+            "cheetah-joints-v0", sha256, 80.0 + seed
+        )
+    records.save(tmp_path / "leaderboard")
     assert main(["score", "--reps", "200", str(mine)]) == 0
     out = capsys.readouterr().out
     ppo = _row(out, "PPO (rsl-rl, the study's Table 1) (reference)")
-    copycat = _row(out, "Copycat")
-    assert ppo[0] in ("1", "2") and copycat[0] in ("1", "2") and copycat[6] != "-" and ppo[6] != "-"
-    assert "cheetah-joints (5), walker-joints (5)" in ppo and "cheetah-joints (3)" in copycat
+    own = _row(out, "Mine")
+    assert ppo[0] == "1" and own[0] == "2" and own[6] != "-" and ppo[6] != "-"
+    assert "cheetah-joints (5), walker-joints (5)" in ppo and "cheetah-joints (3)" in own
     assert f"kpbench score: a preview (kpbench {__version__})" in out
     for path in (
         "leaderboard/submissions/kpbench-ppo.json",
@@ -189,10 +210,15 @@ def test_a_file_checked_outside_a_clone_is_scored_beside_the_shipped_references(
         "leaderboard/SUBMITTING.md",
     ):
         assert f"{reference.REPOSITORY}/blob/main/{path}" in out
-    assert "reference result(s) not measured yet are left out" in out
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["mine"]  # wrote nothing
-    assert main(["score", "--reps", "200", "--measure", str(mine)]) == 0
-    assert "3 of 3 policies measured already; 0 to measure now" in capsys.readouterr().out  # the shipped records
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["leaderboard", "mine"]  # wrote nothing
+
+
+def test_copies_of_the_shipped_reference_policies_are_refused_anywhere(tmp_path, monkeypatch, capsys):
+    """A file of byte copies of reference policies ranked on the references' own measurements."""
+    monkeypatch.chdir(tmp_path)
+    assert main(["score", "--reps", "200", str(_copycat(tmp_path / "mine"))]) == 2
+    err = capsys.readouterr().err
+    assert err.count("a copy of a kpbench reference policy") == COPIED_SEEDS and "kpbench-ppo.json" in err
 
 
 def test_no_references_leaves_them_out(tmp_path, monkeypatch, capsys):
