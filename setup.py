@@ -94,6 +94,7 @@ setup(
         "test": [
             "pytest>=8,<10",
             "pytest-timeout>=2.2,<3",
+            "pytest-xdist>=3.5,<4",  # scripts/test.sh runs the tests on every core (-n)
             "ruff>=0.5,<0.18",
             "ray>=2.9,<3",
             "rliable>=1.2,<2",
