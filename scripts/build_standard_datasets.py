@@ -62,6 +62,13 @@ def _v1_frames(domain: str) -> dict:
     return dict(frames=4000, sources=("random", "pose"), seed=100, episode_steps=250, shards=2)
 
 
+def _held_actions(domain: str) -> dict:
+    """Frames of random actions each held for 5-20 steps: falls, splits and limbs at their limits,
+    the poses neither random actions drawn afresh each step nor the policies produce (issue 31).
+    Seed 300, in no other dataset."""
+    return dict(frames=4000, sources=("held",), seed=300, episode_steps=250, shards=2)
+
+
 # name -> (task, plan, what it is for)
 STANDARD = {
     "cheetah-black-10k-v0": ("cheetah-joints", V0, "detector training (v0)"),
@@ -89,6 +96,11 @@ for _domain in ("cheetah", "walker"):
                 f"{_domain}-joints-textured-heldout",
                 _v1_policy_split(_domain),
                 "the policy split on the 20 held-out textures",
+            ),
+            f"{_domain}-black-held-4k-v1": (
+                f"{_domain}-joints",
+                _held_actions(_domain),
+                "the held-actions split (falls and unusual poses)",
             ),
             f"{_domain}-default-4k-v1": (
                 f"{_domain}-joints-default",
@@ -132,7 +144,7 @@ for _domain in ("cheetah", "walker"):
 
 
 def _description(name: str, task: str, plan: dict, purpose: str) -> str:
-    kinds = sorted({s.split(":")[0] for s in plan["sources"]}, key=["random", "pose", "policy"].index)
+    kinds = sorted({s.split(":")[0] for s in plan["sources"]}, key=["random", "held", "pose", "policy"].index)
     return f"{plan['frames']:,} frames of {task} ({', '.join(kinds)}) for {purpose} (docs/datasets.md)"
 
 

@@ -2,6 +2,7 @@
 
     .venv/bin/python scripts/train_shipped_detectors.py --runs runs/shipped [--only NAME ...] [--parallel 2]
     .venv/bin/python scripts/train_shipped_detectors.py --runs runs/shipped --cards-only
+    .venv/bin/python scripts/train_shipped_detectors.py --runs runs/shipped --candidates [--trained]
 
 Run it from the repository's folder. Each detector is trained by the ordinary `kpbench detector
 train` command (recorded in its card), on its standard dataset, then copied into
@@ -11,54 +12,66 @@ is then computed afresh (as `kpbench detector eval` does) on its dataset's test 
 frames of SPLITS. The black detectors come first: the textured ones are distilled from them.
 Shipping new weights means a new task version: raise VERSION, and add the `WeightsPin` lines the
 script prints to `kpbench.registry.WEIGHTS`.
+
+``--candidates`` installs into baselines/detectors/NAME-vVERSION/ instead, outside the package and
+its manifest: weights that are trained and scored but not yet a task version (every shipped file
+is pinned by a task). ``--trained`` installs the runs already in --runs instead of training them.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import shutil
 import subprocess
 import sys
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-SHIPPED = Path(__file__).resolve().parents[1] / "kpbench" / "observations" / "shipped"
-VERSION = 2  # the learned-kp task version the recipes below produced
-# name -> (dataset, extra options). v1 (issue 12): every detector trains on the v1 datasets, which
-# add the reference policies' frames; the black ones fine-tune their earlier weights with the
-# rotation-equivariance loss and the separation and concentration priors (a running cheetah flips,
-# a walker tumbles); the textured ones start from their robot's black detector and are distilled
-# from it: on each textured frame, the black detector's keypoints on the black re-render of the
-# same physics state, with the decoder redrawing that black render (no keypoint labels; the
-# background never needs explaining). Each training takes under 45 minutes alone on 2 cores.
+REPOSITORY = Path(__file__).resolve().parents[1]
+SHIPPED = REPOSITORY / "kpbench" / "observations" / "shipped"
+CANDIDATES = REPOSITORY / "baselines" / "detectors"
+VERSION = 3  # the learned-kp task version the recipes below produced
+# name -> (dataset, extra options). v3 (issue 31): a keypoint on every limb. The black detectors
+# fine-tune their v2 weights with the silhouette priors added to v2's (kpbench.detector.silhouette:
+# every body pixel of the black frame within COVERAGE_RADIUS of some keypoint, no keypoint off the
+# body; no keypoint labels); the textured ones start from their v2 weights and are distilled from
+# the new black detector, the silhouettes read from the black re-render of each frame's state.
+# (v2: the black ones fine-tuned v0/v1 with equivariance and the separation and concentration
+# priors for 4,000 steps; the textured ones distilled from them for 8,000-9,000 steps.) Each
+# training takes under 45 minutes alone on 2 cores.
 PRIORS = ["--equivariance", "1", "--separation", "0.01", "--concentration", "0.01"]
+SILHOUETTE = ["--coverage", "1", "--on-body", "1", "--coverage-radius", "0.1"]
 
 
 def _distilled(black: str, steps: int) -> list[str]:
-    """A textured detector's options: it starts from its robot's black detector and learns that
-    detector's keypoints (also rotated: equivariance anchored on the teacher) on textured frames."""
-    teacher = f"kpbench/observations/shipped/{black}-v{VERSION}"
-    recipe = ["--distill", "1", "--target", "black", "--equivariance", "1"]
-    return ["--init", teacher, "--teacher", teacher, *recipe, "--steps", str(steps), "--lr", "5e-4"]
+    """A textured detector's options: it starts from its own previous weights and learns its
+    robot's new black detector's keypoints (also rotated: equivariance anchored on the teacher) on
+    textured frames, with the silhouette priors."""
+    teacher = f"{{installed}}/{black}-v{VERSION}"  # where this run installs the black one
+    textured = black.replace("black", "textured")
+    recipe = ["--distill", "1", "--target", "black", "--equivariance", "1", *SILHOUETTE]
+    init = f"kpbench/observations/shipped/{textured}-v{VERSION - 1}"
+    return ["--init", init, "--teacher", teacher, *recipe, "--steps", str(steps), "--lr", "5e-4"]
+
+
+def _black(robot: str, steps: int) -> list[str]:
+    init = f"kpbench/observations/shipped/{robot}-black-v{VERSION - 1}"
+    return ["--init", init, "--steps", str(steps), "--lr", "5e-4", *PRIORS, *SILHOUETTE]
 
 
 DETECTORS = {
-    "cheetah-black": (
-        "cheetah-black-30k-v1",
-        ["--init", "kpbench/observations/shipped/cheetah-black-v0", "--steps", "4000", "--lr", "5e-4", *PRIORS],
-    ),
-    "walker-black": (
-        "walker-black-30k-v1",
-        ["--init", "kpbench/observations/shipped/walker-black-v1", "--steps", "4000", "--lr", "5e-4", *PRIORS],
-    ),
-    "cheetah-textured": ("cheetah-textured-30k-v2", _distilled("cheetah-black", 8000)),
-    "walker-textured": ("walker-textured-30k-v1", _distilled("walker-black", 9000)),
+    "cheetah-black": ("cheetah-black-30k-v1", _black("cheetah", 3000)),
+    "walker-black": ("walker-black-30k-v1", _black("walker", 3000)),
+    "cheetah-textured": ("cheetah-textured-30k-v2", _distilled("cheetah-black", 2500)),
+    "walker-textured": ("walker-textured-30k-v1", _distilled("walker-black", 2500)),
 }
 # The frames each detector is scored on beside its dataset's test split (kpbench detector eval
-# --split): its background's policy split, and for the textured ones the held-out textures and
-# dm_control's default background, each as random/pose frames and as a policy split.
+# --split): its background's policy split, for the black ones frames of held random actions, and
+# for the textured ones the held-out textures and dm_control's default background, each as
+# random/pose frames and as a policy split.
 SPLITS = {
-    "black": {"policy": "{d}-black-policy-8k-v1"},
+    "black": {"policy": "{d}-black-policy-8k-v1", "held actions": "{d}-black-held-4k-v1"},
     "textured": {
         "policy": "{d}-textured-policy-8k-v1",
         "held-out textures": "{d}-textured-heldout-4k-v1",
@@ -70,26 +83,36 @@ SPLITS = {
 COMMON = ["--lr-schedule", "cosine", "--seed", "0", "--eval-every", "1000"]
 
 
-def train(name: str, runs: Path, threads: int) -> Path:
-    """Trains detector ``name`` into ``runs`` and installs it; returns its shipped folder."""
+def train(name: str, runs: Path, threads: int, root: Path, trained: bool = False) -> Path:
+    """Trains detector ``name`` into ``runs`` (or, ``trained``, takes the run already there) and
+    installs it under ``root``; returns its folder. Only SHIPPED folders join the manifest."""
+    from kpbench.fileio import write_json_atomic
     from kpbench.observations import weights
 
     dataset, extra = DETECTORS[name]
     out = runs / name
+    installed = root.relative_to(REPOSITORY).as_posix()
+    extra = [arg.format(installed=installed) for arg in extra]
     command = ["kpbench", "detector", "train", "--dataset", dataset, "--out", str(out), *COMMON, *extra]
-    log = runs / f"{name}.log"
-    with open(log, "w") as handle:
-        executable = [str(Path(sys.executable).with_name("kpbench")), *command[1:], "--threads", str(threads)]
-        subprocess.run(executable, stdout=handle, stderr=subprocess.STDOUT, check=True)
-    target = SHIPPED / f"{name}-v{VERSION}"
+    if not trained:
+        log = runs / f"{name}.log"
+        with open(log, "w") as handle:
+            executable = [str(Path(sys.executable).with_name("kpbench")), *command[1:], "--threads", str(threads)]
+            subprocess.run(executable, stdout=handle, stderr=subprocess.STDOUT, check=True)
+    target = root / f"{name}-v{VERSION}"
     target.mkdir(parents=True, exist_ok=True)
-    for file in (weights.WEIGHTS, weights.CONFIG):
-        shutil.copyfile(out / file, target / file)
-    weights.add_to_manifest(target)
+    shutil.copyfile(out / weights.WEIGHTS, target / weights.WEIGHTS)
+    card = json.loads((out / weights.CONFIG).read_text())
+    if runs.is_absolute():  # the card names the run folder as a clone's runs/ would: no machine's path
+        training = card.get("training", {})
+        training["command"] = training.get("command", "").replace(f"{runs}/", "runs/shipped/")
+    write_json_atomic(target / weights.CONFIG, card)
+    if root == SHIPPED:
+        weights.add_to_manifest(target)
     return target
 
 
-def write_card(name: str) -> None:
+def write_card(name: str, root: Path = SHIPPED) -> None:
     """The card's quality report, computed afresh: the dataset's test split and every frames of
     ``SPLITS`` (each also cross-fitted), as ``kpbench detector eval`` reports them."""
     from kpbench import datasets, software
@@ -98,7 +121,7 @@ def write_card(name: str) -> None:
     from kpbench.fileio import write_json_atomic
     from kpbench.observations import weights
 
-    folder = SHIPPED / f"{name}-v{VERSION}"
+    folder = root / f"{name}-v{VERSION}"
     detector, card = weights.load(folder)
     domain, background = name.split("-", 1)
     splits = {
@@ -123,21 +146,24 @@ def main() -> None:
     parser.add_argument("--only", nargs="+", choices=list(DETECTORS))
     parser.add_argument("--parallel", type=int, default=1, help="trainings at once (threads split between them)")
     parser.add_argument("--cards-only", action="store_true", help="only recompute the installed detectors' cards")
+    parser.add_argument("--candidates", action="store_true", help=f"install into {CANDIDATES.relative_to(REPOSITORY)}")
+    parser.add_argument("--trained", action="store_true", help="install the runs in --runs instead of training")
     args = parser.parse_args()
     args.runs.mkdir(parents=True, exist_ok=True)
     names = args.only or list(DETECTORS)
+    root = CANDIDATES if args.candidates else SHIPPED
     if not args.cards_only:
         threads = max(1, 2 // args.parallel)
         with ThreadPoolExecutor(args.parallel) as pool:
-            for target in pool.map(lambda name: train(name, args.runs, threads), names):
+            for target in pool.map(lambda name: train(name, args.runs, threads, root, args.trained), names):
                 print(f"installed {target}")
     for name in names:
-        write_card(name)
+        write_card(name, root)
     from kpbench.observations.weights import weights_sha256
 
     print("declarations for kpbench.registry.WEIGHTS:")
     for name in DETECTORS:
-        folder = SHIPPED / f"{name}-v{VERSION}"
+        folder = root / f"{name}-v{VERSION}"
         if folder.exists():
             domain, family = name.split("-", 1)
             print(f'    WeightsPin({VERSION}, "{domain}", "{family}", "{weights_sha256(folder)}", "WHY"),')

@@ -136,7 +136,8 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
         "--source",
         action="append",
         required=True,
-        help="random, pose or policy:PATH.onnx; repeat to mix (frames split equally)",
+        help="random, held (random actions kept 5-20 steps), pose, pose:full-pitch or policy:PATH.onnx[@NOISE]; "
+        "repeat to mix (frames split equally)",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of everything but GL output (default 0)")
     p.add_argument("--out", required=True, help="output FILE.h5")

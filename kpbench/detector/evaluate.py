@@ -11,6 +11,8 @@ the same size. An absolute number says little: a near-still robot makes the mean
 On frames of other distributions (a policy's rollouts, held-out backgrounds) ``cross_fitted``
 fits and tests within the frames, on disjoint episodes. ``coverage`` says, per true keypoint, how
 far the nearest learned keypoint is: whether feet and head have a keypoint of their own.
+``off_body`` says, per learned keypoint, how far it is from the body (on black frames, where the
+body is every pixel that is not black): whether it sits on the robot or floats beside it.
 """
 
 from __future__ import annotations
@@ -18,11 +20,13 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
+import cv2
 import numpy as np
 import torch
 
 from kpbench.camera import normalized_to_pixels
 from kpbench.datasets.reader import KeypointFrames
+from kpbench.detector.silhouette import THRESHOLD
 from kpbench.errors import InvalidArgumentError
 from kpbench.observations.network import DetectorConfig, KeypointDetector
 
@@ -42,6 +46,7 @@ class Split:
     source: np.ndarray  # index of the frame's source in the dataset's ``sources``
     qpos: np.ndarray
     qvel: np.ndarray
+    background: str | None = None  # the dataset's, where it records one
 
     @classmethod
     def load(cls, path, split: str) -> Split:
@@ -59,6 +64,7 @@ class Split:
             batch["source"],
             batch["qpos"],
             batch["qvel"],
+            frames.info().get("background"),
         )
 
     def folds(self) -> np.ndarray:
@@ -118,6 +124,36 @@ def coverage(keypoints: np.ndarray, true: np.ndarray, width: int) -> np.ndarray:
     return np.median(distance.min(axis=-1), axis=0) / width * 100
 
 
+# A keypoint further than this from every body pixel (% of width; 3.8 px of 128) is off the body in
+# that frame: beyond an anti-aliased edge and the spread of a soft-argmax over a thin limb (the
+# silhouette prior lets keypoints lie within 2.5%). The v2 cheetah's four floating keypoints sit at
+# medians of 9-16%. A keypoint whose median is beyond it stays off the body.
+OFF_BODY_PCT = 3.0
+
+
+def off_body(keypoints: np.ndarray, frames: np.ndarray) -> dict[str, list[float]]:
+    """Per learned keypoint, on black-background frames: the median over frames of its distance
+    to the nearest body pixel (% of width; 0 on the body), and the fraction of frames in which it
+    is more than ``OFF_BODY_PCT`` away. The body is every pixel whose brightest channel exceeds the
+    silhouette priors' threshold."""
+    width = frames.shape[2]
+    pixels = np.clip(np.rint(normalized_to_pixels(keypoints, width)).astype(int), 0, width - 1)
+    distances = np.empty(keypoints.shape[:2])
+    for i, frame in enumerate(frames):
+        background = (frame.max(axis=-1) <= THRESHOLD * 255).astype(np.uint8)
+        if not background.all():  # distance from each background pixel to the nearest body pixel
+            field = cv2.distanceTransform(background, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+            distances[i] = field[pixels[i, :, 1], pixels[i, :, 0]]
+        else:
+            distances[i] = np.nan  # no body in view
+    percent = distances / width * 100
+    seen = ~np.isnan(percent[:, 0])
+    return {
+        "median_pct": np.median(percent[seen], axis=0).round(3).tolist(),
+        "fraction_off": (percent[seen] > OFF_BODY_PCT).mean(axis=0).round(4).tolist(),
+    }
+
+
 def _untrained(detector: KeypointDetector, seed: int) -> KeypointDetector:
     torch.manual_seed(seed)
     return KeypointDetector(DetectorConfig(**{**dataclasses.asdict(detector.config), "conditional": False}))
@@ -169,6 +205,11 @@ def _summary(errors: dict[str, np.ndarray]) -> dict[str, Any]:
     }
 
 
+def _off_body_entry(keypoints: np.ndarray, split: Split) -> dict[str, Any]:
+    """``{"off_body": off_body(...)}`` on black frames; nothing elsewhere (no silhouette there)."""
+    return {"off_body": off_body(keypoints, split.frames)} if split.background == "black" else {}
+
+
 def evaluate(
     detector: KeypointDetector, train: Split, test: Split, seed: int = 0, coder: _Coder | None = None
 ) -> dict[str, Any]:
@@ -181,6 +222,7 @@ def evaluate(
     return {
         **_summary(_errors(fit, train.true, tested, test.true, width)),
         "coverage_pct": coverage(tested["detector"], test.true, width).round(3).tolist(),
+        **_off_body_entry(tested["detector"], test),
         "jitter": jitter(tested["detector"], test, width),
         "mean_confidence": float(tested["confidence"].mean()),
         "heldout_reconstruction_loss": reconstruction_loss(detector, test),
@@ -210,6 +252,7 @@ def cross_fitted(
     return {
         **_summary(errors),
         "coverage_pct": coverage(codes["detector"], split.true, width).round(3).tolist(),
+        **_off_body_entry(codes["detector"], split),
         "jitter": jitter(codes["detector"], split, width),
         "mean_confidence": float(codes["confidence"].mean()),
         "frames": len(split.true),
@@ -290,4 +333,12 @@ def table(report: dict[str, dict[str, Any]], keypoint_names: list[str] | None = 
     for name, r in report.items():
         if not name.endswith("(cross-fitted)"):  # the same frames as the row above
             lines.append(f"{name:30} " + " ".join(f"{c:9.2f}" for c in r["coverage_pct"]))
+    off = {name: r["off_body"] for name, r in report.items() if "off_body" in r and not name.endswith("(cross-fitted)")}
+    if off:
+        keypoints = len(next(iter(off.values()))["fraction_off"])
+        lines.append("")
+        lines.append(f"{'frames off the body (black)':30} " + " ".join(f"{f'kp{k}':>6}" for k in range(keypoints)))
+        for name, entry in off.items():
+            lines.append(f"{name:30} " + " ".join(f"{f:6.2f}" for f in entry["fraction_off"]))
+        lines.append(f"off the body: more than {OFF_BODY_PCT:g}% of width from every non-black pixel")
     return "\n".join(lines)

@@ -44,6 +44,30 @@ def test_coverage_is_the_median_distance_to_the_nearest_learned_keypoint():
     assert abs(evaluate.coverage(learned, true, 128)[1] - coverage[1]) < 1e-9
 
 
+def test_off_body_is_the_distance_to_the_nearest_non_black_pixel():
+    frames = np.zeros((3, 128, 128, 3), dtype=np.uint8)
+    frames[:, 60:70, 20:30] = 200  # the body: a 10 x 10 square
+    frames[2] = 0  # a frame with no body in view is left out
+    on, beside = np.array([25.0, 65.0]), np.array([69.0, 65.0])  # its centre; 40 px right of its last column
+    keypoints = np.stack([np.stack([on, beside])] * 3) / 127 * 2 - 1
+    report = evaluate.off_body(keypoints, frames)
+    assert report["median_pct"][0] == 0 and report["fraction_off"] == [0, 1]
+    assert abs(report["median_pct"][1] - 40 / 128 * 100) < 1e-6
+    frames[:, 64, 60:80] = 1  # a dim pixel, at most the threshold: still background
+    assert evaluate.off_body(keypoints, frames)["fraction_off"] == [0, 1]
+
+
+def test_black_reports_say_where_keypoints_are_off_the_body_and_others_do_not(small_dataset):
+    test = evaluate.Split.load(small_dataset, "test")
+    report = evaluate.evaluate(_Constant(DetectorConfig()), evaluate.Split.load(small_dataset, "train"), test)
+    assert ("off_body" in report) == (test.background == "black")
+    test.background = "black" if test.background != "black" else "textured"
+    flipped = evaluate.evaluate(_Constant(DetectorConfig()), evaluate.Split.load(small_dataset, "train"), test)
+    assert ("off_body" in flipped) == (test.background == "black")
+    entry = report.get("off_body") or flipped["off_body"]
+    assert len(entry["fraction_off"]) == 10 and all(0 <= f <= 1 for f in entry["fraction_off"])
+
+
 def test_cross_fitting_splits_each_source_s_episodes_in_halves(small_dataset):
     split = evaluate.Split.load(small_dataset, "all")
     fold = split.folds()
