@@ -5,7 +5,8 @@ learned from pixels? Tasks on dm_control's cheetah and walker, as Gymnasium envs
 >>> env = kpbench.make("walker-true-kp")
 >>> observation, info = env.reset(seed=0)
 
-Importing kpbench registers every task id with Gymnasium and imports nothing else heavy: the
+Importing kpbench makes every task id a Gymnasium id (at once if Gymnasium is imported, else the
+moment it is: kpbench.gym_registration) and imports nothing heavy itself: the registry, the
 env, MuJoCo and dm_control load on the first use of a name that needs them (``kpbench.make``,
 ``kpbench.make_vec``, ...), and the subpackages (``kpbench.software``, ``kpbench.datasets``, ...)
 on their first attribute access (PEP 562). So ``kpbench --version`` answers at once, and
@@ -18,20 +19,26 @@ from kpbench import glbackend  # noqa: F401  isort: skip
 import importlib
 from typing import TYPE_CHECKING, Any
 
-from kpbench import errors
-from kpbench.registry import list_tasks, observation_shape, register_with_gymnasium, spec
+from kpbench import errors, gym_registration
 from kpbench.spec import TaskSpec
 from kpbench.version import __version__
 
 if TYPE_CHECKING:
     from kpbench.aligned import AlignedEnv, make_aligned
     from kpbench.env import KeypointEnv, make
+    from kpbench.registry import list_tasks, observation_shape, spec
     from kpbench.vector import make_vec
 
-register_with_gymnasium()
+del globals()["spec"]  # the submodule kpbench.spec, imported above; ``kpbench.spec`` is the function
+# Every id becomes a Gymnasium id now if Gymnasium is imported, else as soon as it is: the registry
+# (NumPy, Gymnasium) is not needed for ``kpbench --version``.
+gym_registration.install()
 
 # Public name -> the module that defines it, imported on first access.
 _LAZY = {
+    "list_tasks": "kpbench.registry",
+    "observation_shape": "kpbench.registry",
+    "spec": "kpbench.registry",
     "AlignedEnv": "kpbench.aligned",
     "make_aligned": "kpbench.aligned",
     "KeypointEnv": "kpbench.env",

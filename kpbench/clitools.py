@@ -5,9 +5,42 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 Run = Callable[[argparse.Namespace], None]
+
+
+class LazyChoices(Sequence[str]):
+    """An option's choices, named by ``names()`` only when a parse needs them (to check a value, or
+    to list them in an error), so that declaring the option, and ``--help``, imports nothing. The
+    option needs a ``metavar`` and no ``help``: argparse lists, and so computes, the choices in the
+    usage line of an option without a metavar and in the help line of an option with help (say
+    what the default is in the command's description instead)."""
+
+    def __init__(self, names: Callable[[], Sequence[str]]) -> None:
+        self._names = names
+        self._loaded: tuple[str, ...] | None = None
+
+    def _choices(self) -> tuple[str, ...]:
+        if self._loaded is None:
+            self._loaded = tuple(self._names())
+        return self._loaded
+
+    def __getitem__(self, index):  # type: ignore[override]
+        return self._choices()[index]
+
+    def __len__(self) -> int:
+        return len(self._choices())
+
+    def __contains__(self, value: object) -> bool:
+        return value in self._choices()
+
+
+def domain_names() -> list[str]:
+    """The robots' names (``kpbench.tasks``), for ``LazyChoices``."""
+    from kpbench.tasks import DOMAINS
+
+    return list(DOMAINS)
 
 
 def command_paths(parser: argparse.ArgumentParser, prefix: tuple[str, ...] = ()) -> list[list[str]]:

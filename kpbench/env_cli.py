@@ -8,17 +8,31 @@ import os
 from pathlib import Path
 
 import kpbench
-from kpbench import clitools, registry
-from kpbench.backgrounds import BACKGROUNDS
+from kpbench import clitools
 from kpbench.errors import InvalidArgumentError
-from kpbench.observations import PROVIDERS
-from kpbench.tasks import DOMAINS
+
+# The registry, the observations and the domains (NumPy, Gymnasium) are imported by the commands
+# that use them, not to declare the options: ``kpbench --help`` answers at once (tests/test_cli.py).
 
 VIDEO_SUFFIXES = (".mp4",)
 IMAGE_SUFFIXES = (".png",)
 
 
+def _observations() -> list[str]:
+    from kpbench.observations import PROVIDERS
+
+    return list(PROVIDERS)
+
+
+def _backgrounds() -> list[str]:
+    from kpbench.backgrounds import BACKGROUNDS
+
+    return list(BACKGROUNDS)
+
+
 def _list(args: argparse.Namespace) -> None:
+    from kpbench import registry
+
     rows = []
     for task_id in kpbench.list_tasks(all_versions=args.all_versions):
         task = kpbench.spec(task_id)
@@ -38,6 +52,7 @@ def _info(args: argparse.Namespace) -> None:
 
     from kpbench.observations import observation_space
     from kpbench.robot import model_sizes
+    from kpbench.tasks import DOMAINS
 
     task = kpbench.spec(args.id)
     domain = DOMAINS[task.domain]
@@ -96,6 +111,7 @@ def _render_policy(name: str, task_id: str):
     joints policy drives any observation's video of its robot), else ``task_id`` itself."""
     import numpy as np
 
+    from kpbench import registry
     from kpbench.aligned import member_ids
     from kpbench.datasets.sources import shipped_policy
     from kpbench.evaluation import OnnxPolicy
@@ -125,6 +141,9 @@ def _render_policy(name: str, task_id: str):
 def _bench(args: argparse.Namespace) -> None:
     from kpbench import bench, timing
 
+    args.domains = args.domains or clitools.domain_names()
+    args.observations = args.observations or _observations()
+    args.backgrounds = args.backgrounds or _backgrounds()
     before = timing.cpu_times()
     if args.targets:
         found = bench.targets(args.domains, seconds=args.seconds, loads=args.loads)
@@ -183,9 +202,13 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
 def _add_bench_options(p: argparse.ArgumentParser) -> None:
     clitools.add_json_option(p)
     p.add_argument("--seconds", type=float, default=2.0, help="timing per configuration (default 2)")
-    p.add_argument("--domains", nargs="+", default=list(DOMAINS), choices=list(DOMAINS))
-    p.add_argument("--observations", nargs="+", default=list(PROVIDERS), choices=list(PROVIDERS))
-    p.add_argument("--backgrounds", nargs="+", default=list(BACKGROUNDS), choices=list(BACKGROUNDS))
+    for option, metavar, names in (
+        ("--domains", "DOMAIN", clitools.domain_names),
+        ("--observations", "OBS", _observations),
+        ("--backgrounds", "BACKGROUND", _backgrounds),
+    ):
+        choices = clitools.LazyChoices(names)
+        p.add_argument(option, nargs="+", metavar=metavar, choices=choices)  # no help: argparse would list them
     p.add_argument("--no-vector", action="store_true", help="skip the async x2 vector envs")
     p.add_argument(
         "--targets",
@@ -206,7 +229,8 @@ BENCHMARK = clitools.Benchmark(
     "env",
     help="env steps/s against raw dm_control",
     description="Steps/s of raw dm_control, dm_control with its default render, and every kpbench "
-    "observation x background, single env and async x2, with ratios.",
+    "observation x background, single env and async x2, with ratios. --domains, --observations and "
+    "--backgrounds pick some (default: every one; `kpbench list` names them).",
     add_options=_add_bench_options,
     run=_bench,
 )

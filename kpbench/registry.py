@@ -212,3 +212,9 @@ def register_with_gymnasium() -> None:
                 kwargs={"task_id": task.id},
                 max_episode_steps=task.episode_steps,
             )
+
+
+# Importing the registry makes its ids Gymnasium ids (it has imported Gymnasium by now); ``import
+# kpbench`` alone defers this to Gymnasium's import (kpbench.gym_registration).
+register_with_gymnasium()
+IMPORTED = True  # kpbench.gym_registration: the registry is whole

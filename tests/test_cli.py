@@ -36,34 +36,69 @@ def test_the_walk_finds_the_groups_and_their_commands():
 
 
 # What --help, --version and list may not import: each of these takes a tenth of a second to
-# seconds, and only the command that uses it should pay for it (Gymnasium itself is imported by
-# `import kpbench`, which registers the ids with it).
+# seconds, and only the command that uses it should pay for it.
 HEAVY = ("dm_control", "mujoco", "scipy", "torch", "onnxruntime", "onnx", "h5py", "matplotlib", "cv2")
 HEAVY += ("safetensors", "tensordict", "rsl_rl", "ray", "minari", "tensorboard", "PIL")
+# --version and --help import not even these (0.1 to 0.25 s of CPU each, with OpenBLAS's threads):
+# `import kpbench` registers the ids with Gymnasium when Gymnasium is imported (gym_registration).
+FOR_HELP = (*HEAVY, "numpy", "gymnasium")
 
 _IMPORTED_BY = """
 import importlib.util, json, sys
 from kpbench import cli
-for argv in json.loads(sys.argv[1]):
+argvs, heavy = json.loads(sys.argv[1])
+for argv in argvs:
     try:
         cli.main(argv)
     except SystemExit:
         pass
 # A module that kpbench.lazy made is in sys.modules from the start, but loaded only once used.
 loaded = [m for m, module in sys.modules.items() if type(module) is not importlib.util._LazyModule]
-print(json.dumps(sorted(m for m in loaded if m.split(".")[0] in {HEAVY})))
-""".replace("{HEAVY}", repr(set(HEAVY)))
+print(json.dumps(sorted(m for m in loaded if m.split(".")[0] in heavy)))
+"""
 
 
-def _heavy_imports(*argvs: list[str], env: dict | None = None) -> list[str]:
-    """The heavy modules that running ``argvs`` one after the other imports in a fresh interpreter."""
-    command = [sys.executable, "-c", _IMPORTED_BY, json.dumps(argvs)]
+def _heavy_imports(*argvs: list[str], env: dict | None = None, heavy: tuple[str, ...] = HEAVY) -> list[str]:
+    """The ``heavy`` modules that running ``argvs`` one after the other imports in a fresh interpreter."""
+    command = [sys.executable, "-c", _IMPORTED_BY, json.dumps([argvs, heavy])]
     result = subprocess.run(command, capture_output=True, text=True, timeout=300, env=env, check=True)
     return json.loads(result.stdout.splitlines()[-1])
 
 
-def test_help_and_version_import_nothing_heavy():
-    assert _heavy_imports(["--version"], ["--help"], *([*c, "--help"] for c in COMMANDS)) == []
+def test_help_and_version_import_neither_numpy_nor_gymnasium():
+    assert _heavy_imports(["--version"], ["--help"], *([*c, "--help"] for c in COMMANDS), heavy=FOR_HELP) == []
+
+
+def test_importing_kpbench_registers_the_ids_with_gymnasium_whenever_it_is_imported():
+    script = """
+import sys, kpbench{first}
+assert ("gymnasium" in sys.modules) == {imported}, "import kpbench alone imports no Gymnasium"
+{then}
+import gymnasium
+assert "kpbench/walker-joints-v0" in gymnasium.registry
+gymnasium.make("kpbench/cheetah-joints-v0").reset(seed=0)
+"""
+    cases = [  # Gymnasium first; kpbench first; first imported by kpbench's observations or registry
+        ("; import gymnasium", True, ""),
+        ("", False, ""),
+        ("", False, "import kpbench.observations"),
+        ("", False, "import kpbench.detector.config, kpbench.registry"),
+    ]
+    for first, imported, then in cases:
+        code = script.format(first=first, imported=imported, then=then)
+        subprocess.run([sys.executable, "-c", code], check=True, timeout=300)
+
+
+def test_lazy_choices_are_named_only_when_a_value_is_checked():
+    calls = []
+    choices = clitools.LazyChoices(lambda: calls.append(1) or ["walker", "cheetah"])
+    parser = clitools.argparse.ArgumentParser()
+    parser.add_argument("--domains", nargs="+", metavar="DOMAIN", choices=choices)
+    assert "DOMAIN" in parser.format_help() and not calls
+    assert parser.parse_args(["--domains", "walker"]).domains == ["walker"] and calls == [1]
+    with pytest.raises(SystemExit):
+        parser.parse_args(["--domains", "hopper"])
+    assert calls == [1]  # named once
 
 
 def test_list_and_info_build_no_env_once_the_model_sizes_are_cached(tmp_path):

@@ -10,7 +10,8 @@ import kpbench.tasks
 # unit -> floor. A unit is a top-level module of kpbench or one of its packages.
 FLOORS = {
     **dict.fromkeys(("errors", "version", "spec", "domain", "camera", "lazy"), 0),
-    **dict.fromkeys(("fileio", "software", "actions", "glbackend", "tasks"), 1),
+    **dict.fromkeys(("fileio", "software", "actions", "glbackend", "tasks", "architecture"), 1),
+    "gym_registration": 1,  # imports the registry only when Gymnasium is imported, by name
     **dict.fromkeys(("timing", "media", "rendering", "options", "clitools"), 2),
     **dict.fromkeys(("backgrounds", "robot"), 3),
     "observations": 4,

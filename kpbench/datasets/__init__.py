@@ -14,20 +14,44 @@ import logging
 import os
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from kpbench.aligned import OBSERVATIONS
-from kpbench.datasets import catalogue, chunks, columns, download, episodes, schema
-from kpbench.datasets.collection import Plan, clean_folder, collect
-from kpbench.datasets.episodes import Episode, Episodes
-from kpbench.datasets.reader import KeypointFrames
-from kpbench.datasets.schema import DatasetError
 from kpbench.errors import InvalidArgumentError
 from kpbench.fileio import exclusive_lock, file_sha256
+
+if TYPE_CHECKING:
+    from kpbench.datasets import catalogue
+    from kpbench.datasets.collection import Plan, collect
+    from kpbench.datasets.episodes import Episode, Episodes
+    from kpbench.datasets.reader import KeypointFrames
+    from kpbench.datasets.schema import DatasetError
 
 # Notices of long operations (a corrupted cache, a local build, stale temporaries) go to stderr
 # through logging, where the CLI shows them and a library user may silence them.
 LOG = logging.getLogger(__name__)
+
+# Public name -> its module, imported on first access (PEP 562). The functions below import what
+# they use when called, so that ``kpbench data --help`` (which imports this package on its way to
+# kpbench.datasets.cli) loads neither NumPy nor h5py.
+_LAZY = {
+    "DatasetError": "kpbench.datasets.schema",
+    "Episode": "kpbench.datasets.episodes",
+    "Episodes": "kpbench.datasets.episodes",
+    "KeypointFrames": "kpbench.datasets.reader",
+    "Plan": "kpbench.datasets.collection",
+    "collect": "kpbench.datasets.collection",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _LAZY:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(_LAZY[name]), name)
+    globals()[name] = value  # looked up once
+    return value
+
 
 __all__ = [
     "DatasetError",
@@ -46,6 +70,9 @@ __all__ = [
 
 def resolve(name_or_path: str | os.PathLike) -> Path:
     """A file path for a catalogue name (its cache path, which must exist) or a path."""
+    from kpbench.datasets import catalogue
+    from kpbench.datasets.schema import DatasetError
+
     path = Path(name_or_path)
     if path.suffix == ".h5" or path.exists():
         return path
@@ -67,14 +94,20 @@ def load(
     name_or_path: str | os.PathLike,
     split: str = "train",
     kind: str = "torch",
-    observations: Sequence[str] = OBSERVATIONS,
+    observations: Sequence[str] | None = None,
 ):
     """The frames of ``split`` with their keypoints and state: a ``torch.utils.data.Dataset``
     (``kind="torch"``) or a ``KeypointFrames`` (``kind="numpy"``, no torch needed); or, with
     ``kind="episodes"``, its whole episodes (``Episodes``: observations of each of
-    ``observations``, actions, rewards, terminations, truncations, infos), as Minari has them."""
+    ``observations`` (default: every one), actions, rewards, terminations, truncations, infos),
+    as Minari has them."""
     if kind == "episodes":
-        return Episodes(resolve(name_or_path), split, observations)
+        from kpbench.aligned import OBSERVATIONS
+        from kpbench.datasets.episodes import Episodes
+
+        return Episodes(resolve(name_or_path), split, OBSERVATIONS if observations is None else observations)
+    from kpbench.datasets.reader import KeypointFrames
+
     frames = KeypointFrames(resolve(name_or_path), split)
     if kind == "numpy":
         return frames
@@ -89,6 +122,9 @@ def _reuse(final: Path, entry: catalogue.Entry) -> bool:
     """Whether the cached ``final`` is ``entry``'s file: the same sha256, or a local build (frames
     from this machine's GL) whose state and every frame check out. Verified once, then trusted
     until the file changes (``catalogue.is_verified``); one that fails is removed, with a notice."""
+    from kpbench.datasets import catalogue, schema
+    from kpbench.datasets.schema import DatasetError
+
     if not final.exists():
         return False
     if catalogue.is_verified(final, entry):
@@ -111,6 +147,8 @@ def get(name: str, generate: bool = False, progress: bool = True, catalogue_path
     downloaded (``$KPBENCH_DATA_URL`` first, then the catalogue's URLs), else, with
     ``generate=True``, collected here. A cached file is verified in full the first time it is
     returned and whenever it has changed since; the next ``get`` of the unchanged file is instant."""
+    from kpbench.datasets import catalogue
+
     entry = catalogue.lookup(name, catalogue.load(catalogue_path))
     final = catalogue.cache_path(name)
     # One get of a name at a time: two at once appended to one .part, and the second reported a
@@ -122,7 +160,10 @@ def get(name: str, generate: bool = False, progress: bool = True, catalogue_path
 
 def _get(name: str, entry: catalogue.Entry, final: Path, generate: bool, progress: bool) -> Path:
     """``get``'s work, under the lock of ``final``."""
-    clean_folder(final)
+    from kpbench.datasets import catalogue, collection, download
+    from kpbench.datasets.schema import DatasetError
+
+    collection.clean_folder(final)
     if _reuse(final, entry):
         return final
     mirror = os.environ.get("KPBENCH_DATA_URL")
@@ -138,7 +179,7 @@ def _get(name: str, entry: catalogue.Entry, final: Path, generate: bool, progres
                 f"(runs `{entry.collect_command}`)"
             ) from None
         LOG.warning("%s%s; generating it locally", error, hint)
-        path = collect(
+        path = collection.collect(
             entry.plan,
             final,
             progress=progress,
@@ -152,6 +193,9 @@ def _get(name: str, entry: catalogue.Entry, final: Path, generate: bool, progres
 def _verify(path: Path, entry: catalogue.Entry | None, sha256: str | None = None) -> dict[str, Any]:
     """``verify``'s report on ``path``, checked against ``entry`` where one is given (``sha256``:
     the file's, where already known)."""
+    from kpbench.datasets import chunks, columns, schema
+    from kpbench.datasets.schema import DatasetError
+
     with schema.open_checked(path) as file:
         columns.read(file, path, digest=True)
         info = schema.read_attributes(file)
@@ -177,12 +221,16 @@ def verify(path: str | os.PathLike, catalogue_path: str | None = None) -> dict[s
     """Checks a file's schema, its state digest, every frame's deflate checksum and, for a
     catalogue dataset (a file named after one), its sha256. Returns a report; raises
     DatasetError on the first problem."""
+    from kpbench.datasets import catalogue
+
     path = Path(path)
     return _verify(path, catalogue.load(catalogue_path).get(path.stem))
 
 
 def publish(path: str | os.PathLike, urls: tuple[str, ...] = ()) -> dict[str, Any]:
     """The catalogue entry for a verified file (named after it: the name must be a dataset name)."""
+    from kpbench.datasets import catalogue, episodes, schema
+
     path = Path(path)
     verify(path)
     catalogue.check_name(path.stem)

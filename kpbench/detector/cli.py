@@ -10,7 +10,6 @@ from kpbench import clitools, options
 from kpbench.detector.config import TrainConfig
 from kpbench.errors import InvalidArgumentError
 from kpbench.fileio import write_json_atomic
-from kpbench.tasks import DOMAINS
 
 
 def _train(args: argparse.Namespace) -> None:
@@ -64,7 +63,7 @@ def _video(args: argparse.Namespace) -> None:
 def _bench(args: argparse.Namespace) -> None:
     from kpbench.detector import bench
 
-    rows = bench.run(args.domains, args.seconds, args.envs)
+    rows = bench.run(args.domains or clitools.domain_names(), args.seconds, args.envs)
     clitools.print_table(bench.table(rows), args.json, lambda path: bench.write_json(rows, path, args.seconds))
 
 
@@ -120,7 +119,8 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
 
 
 def _add_bench_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--domains", nargs="+", default=list(DOMAINS), choices=list(DOMAINS))
+    domains = clitools.LazyChoices(clitools.domain_names)
+    p.add_argument("--domains", nargs="+", metavar="DOMAIN", choices=domains)  # no help: argparse would list them
     p.add_argument("--seconds", type=float, default=2.0, help="timing per configuration (default 2)")
     p.add_argument("--envs", type=int, default=8, help="envs of the larger async vector env (default 8)")
     clitools.add_json_option(p)
@@ -130,7 +130,8 @@ BENCHMARK = clitools.Benchmark(
     "detector",
     help="detector and learned-kp env speed",
     description="Inference and training frames/s of each encoder, and learned-kp env steps/s beside "
-    "the pixels env (single, async x2, async xN), measured in the same run.",
+    "the pixels env (single, async x2, async xN), measured in the same run; --domains picks robots "
+    "(default: both).",
     add_options=_add_bench_options,
     run=_bench,
 )

@@ -1,6 +1,6 @@
 """How a detector is trained, as plain data (no torch): ``Recipe`` (the loss) and ``TrainConfig``
 (every option of ``kpbench detector train``, declared once for argparse, ``train`` and the card).
-The architecture, ``DetectorConfig``, lives with the network in ``kpbench.observations``."""
+The architecture, ``DetectorConfig``, is plain data in ``kpbench.architecture``, read by the network."""
 
 from __future__ import annotations
 
@@ -9,10 +9,10 @@ import math
 from typing import Any
 
 from kpbench import options
+from kpbench.architecture import ARCHS as ARCHS  # the options name them
+from kpbench.architecture import DetectorConfig
 from kpbench.errors import InvalidArgumentError
 from kpbench.fileio import portable_path
-from kpbench.observations.architecture import ARCHS as ARCHS  # the options name them
-from kpbench.observations.architecture import DetectorConfig
 from kpbench.options import option
 
 TARGETS = ("frame", "black")

@@ -17,6 +17,7 @@ from types import MappingProxyType
 
 from gymnasium import spaces
 
+from kpbench import gym_registration
 from kpbench.observations import plugins
 from kpbench.observations.base import ObservationProvider, StepView
 from kpbench.observations.learned import LearnedKeypoints
@@ -70,3 +71,6 @@ __all__ = [
     "TrueKeypoints",
     "observation_space",
 ]
+
+# Gymnasium may have been imported first by this package: the ids were left until it was whole.
+gym_registration.settle()

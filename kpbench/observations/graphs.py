@@ -24,9 +24,9 @@ import json
 import os
 from pathlib import Path
 
+from kpbench.architecture import DetectorConfig
 from kpbench.fileio import atomic_path, write_json_atomic
 from kpbench.observations import weights
-from kpbench.observations.architecture import DetectorConfig
 from kpbench.version import __version__
 
 GRAPH = "detector.onnx"

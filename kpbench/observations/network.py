@@ -21,8 +21,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from kpbench.observations.architecture import ARCHS as ARCHS  # re-exported with the model
-from kpbench.observations.architecture import DetectorConfig
+from kpbench.architecture import ARCHS as ARCHS  # re-exported with the model
+from kpbench.architecture import DetectorConfig
 
 HEATMAP = 32  # heatmap and Gaussian-map resolution
 RECONSTRUCTION = 64  # the decoder's output resolution

@@ -18,7 +18,7 @@ import numpy as np
 from kpbench.errors import InvalidArgumentError
 
 if TYPE_CHECKING:
-    from kpbench.observations.architecture import DetectorConfig
+    from kpbench.architecture import DetectorConfig
     from kpbench.observations.network import KeypointDetector
 
 OPSET = 17

@@ -15,9 +15,9 @@ import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from kpbench.architecture import DetectorConfig
 from kpbench.errors import KpbenchError
 from kpbench.fileio import atomic_path, file_sha256, load_torch_state, write_json_atomic
-from kpbench.observations.architecture import DetectorConfig
 
 if TYPE_CHECKING:
     from kpbench.observations.network import KeypointDetector

@@ -212,7 +212,7 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
 
 
 def _add_bench_options(p: argparse.ArgumentParser) -> None:
-    from kpbench.rl.bench import LOADS
+    from kpbench.timing import LOADS
 
     p.add_argument(
         "--tasks",

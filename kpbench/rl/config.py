@@ -18,7 +18,6 @@ try:
 except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib
 
-from kpbench import registry
 from kpbench.errors import KpbenchError
 from kpbench.fileio import portable_path
 
@@ -39,6 +38,8 @@ def config_dir() -> Path:
 def config_path(task_id: str) -> Path:
     """The baseline config of a task: ``baselines/{domain}-{observation}.toml``; the background
     does not change PPO's settings, so textured tasks share their black twin's file."""
+    from kpbench import registry
+
     task = registry.spec(task_id)
     path = config_dir() / f"{task.domain}-{task.observation}.toml"
     if not path.is_file():
@@ -88,6 +89,8 @@ def resolve(task_id: str, path: str | os.PathLike | None = None) -> dict[str, An
         raise ConfigError(
             f"{path}: unknown section(s) {unknown} / missing section(s) {missing}; see baselines/ppo.toml"
         )
+    from kpbench import registry
+
     config["task"] = registry.spec(task_id).id
     # recorded in every result: the packaged file by its repository name, any other file without
     # this machine's folders

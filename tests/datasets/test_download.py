@@ -5,7 +5,7 @@ import shutil
 import pytest
 
 from kpbench import datasets
-from kpbench.datasets import DatasetError, catalogue, download, schema
+from kpbench.datasets import DatasetError, catalogue, collection, download, schema
 from kpbench.fileio import file_sha256
 
 from conftest import SMALL
@@ -153,7 +153,7 @@ def test_a_mirror_that_is_not_a_url_still_lets_get_generate(small_dataset, tmp_p
         collected.append(out)
         return shutil.copyfile(small_dataset, out)
 
-    monkeypatch.setattr(datasets, "collect", collect)
+    monkeypatch.setattr(collection, "collect", collect)
     assert datasets.get("small-v0", generate=True, catalogue_path=path, progress=False) == collected[0]
 
 

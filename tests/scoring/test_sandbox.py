@@ -118,8 +118,8 @@ def test_no_observation_plugin_loads_in_the_worker(tmp_path, monkeypatch):
     assert not marker.exists()  # never imported in the worker
     policy = evaluation.OnnxPolicy(onnx_models.linear(0.0))
     np.testing.assert_array_equal(returns, evaluation.measure(TASK, policy, [5])[0])
-    # the plug-in is real: an ordinary kpbench import loads it
-    subprocess.run([sys.executable, "-c", "import kpbench"], capture_output=True, check=True)
+    # the plug-in is real: an ordinary kpbench process loads it (with the registry)
+    subprocess.run([sys.executable, "-c", "import kpbench; kpbench.list_tasks()"], capture_output=True, check=True)
     assert marker.read_text() == "loaded"
 
 

@@ -1,5 +1,6 @@
-"""A keypoint detector's architecture as plain data (no torch): what its weights file needs to be
-read, and what the training options and the card name."""
+"""A keypoint detector's architecture as plain data (no torch, no NumPy): what its weights file
+needs to be read, and what the training options and the card name. Outside kpbench.observations,
+so that declaring the training options (``kpbench detector train --help``) imports no provider."""
 
 from __future__ import annotations
 
