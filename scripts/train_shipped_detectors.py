@@ -2,7 +2,7 @@
 
     .venv/bin/python scripts/train_shipped_detectors.py --runs runs/shipped [--only NAME ...] [--parallel 2]
     .venv/bin/python scripts/train_shipped_detectors.py --runs runs/shipped --cards-only
-    .venv/bin/python scripts/train_shipped_detectors.py --runs runs/shipped --candidates [--trained]
+    .venv/bin/python scripts/train_shipped_detectors.py --runs runs/shipped --candidates [--trained] [--no-cards]
 
 Run it from the repository's folder. Each detector is trained by the ordinary `kpbench detector
 train` command (recorded in its card), on its standard dataset, then copied into
@@ -83,8 +83,33 @@ SPLITS = {
 COMMON = ["--lr-schedule", "cosine", "--seed", "0", "--eval-every", "1000"]
 
 
+# A second phase, where one is listed: trained on from the first phase's run with these options.
+# The first phases left walker's right knee at 5.01% of the width from its nearest keypoint on the
+# policy split, and cheetah's front hip at 6.18 and back toe at 5.12; a tighter radius, weighted
+# more, pulls keypoints onto them.
+TIGHTER = ["--steps", "1000", "--lr", "3e-4", *PRIORS, "--coverage", "2", "--on-body", "1", "--coverage-radius", "0.08"]
+SECOND_PHASE = {"walker-black": TIGHTER, "cheetah-black": TIGHTER}
+
+
+def _run(command: list[str], log: Path, threads: int) -> None:
+    with open(log, "w") as handle:
+        executable = [str(Path(sys.executable).with_name("kpbench")), *command[1:], "--threads", str(threads)]
+        subprocess.run(executable, stdout=handle, stderr=subprocess.STDOUT, check=True)
+
+
+def _portable(training: dict, runs: Path) -> dict:
+    """A card's training record naming the run folders as a clone's runs/shipped/ would (no
+    machine's path)."""
+    if runs.is_absolute():
+        training["command"] = training.get("command", "").replace(f"{runs}/", "runs/shipped/")
+        init = training.get("init") or {}
+        if str(init.get("path", "")).startswith(f"{runs}/"):
+            init["path"] = init["path"].replace(f"{runs}/", "runs/shipped/")
+    return training
+
+
 def train(name: str, runs: Path, threads: int, root: Path, trained: bool = False) -> Path:
-    """Trains detector ``name`` into ``runs`` (or, ``trained``, takes the run already there) and
+    """Trains detector ``name`` into ``runs`` (or, ``trained``, takes the runs already there) and
     installs it under ``root``; returns its folder. Only SHIPPED folders join the manifest."""
     from kpbench.fileio import write_json_atomic
     from kpbench.observations import weights
@@ -95,17 +120,24 @@ def train(name: str, runs: Path, threads: int, root: Path, trained: bool = False
     extra = [arg.format(installed=installed) for arg in extra]
     command = ["kpbench", "detector", "train", "--dataset", dataset, "--out", str(out), *COMMON, *extra]
     if not trained:
-        log = runs / f"{name}.log"
-        with open(log, "w") as handle:
-            executable = [str(Path(sys.executable).with_name("kpbench")), *command[1:], "--threads", str(threads)]
-            subprocess.run(executable, stdout=handle, stderr=subprocess.STDOUT, check=True)
+        _run(command, runs / f"{name}.log", threads)
+    first = None
+    if name in SECOND_PHASE:
+        first, out = out, runs / f"{name}-2"
+        command = ["kpbench", "detector", "train", "--dataset", dataset, "--out", str(out), *COMMON]
+        command += ["--init", str(first), *SECOND_PHASE[name]]
+        if not trained:
+            _run(command, runs / f"{name}-2.log", threads)
     target = root / f"{name}-v{VERSION}"
     target.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(out / weights.WEIGHTS, target / weights.WEIGHTS)
     card = json.loads((out / weights.CONFIG).read_text())
-    if runs.is_absolute():  # the card names the run folder as a clone's runs/ would: no machine's path
-        training = card.get("training", {})
-        training["command"] = training.get("command", "").replace(f"{runs}/", "runs/shipped/")
+    card["training"] = _portable(card.get("training", {}), runs)
+    if first is not None:  # the card holds both phases; the time to train it is their sum
+        before = _portable(json.loads((first / weights.CONFIG).read_text()).get("training", {}), runs)
+        card["training"]["first_phase"] = before
+        seconds = before.get("seconds", 0) + card["training"].get("seconds", 0)
+        card["training"]["seconds_both_phases"] = round(seconds, 1)
     write_json_atomic(target / weights.CONFIG, card)
     if root == SHIPPED:
         weights.add_to_manifest(target)
@@ -148,6 +180,7 @@ def main() -> None:
     parser.add_argument("--cards-only", action="store_true", help="only recompute the installed detectors' cards")
     parser.add_argument("--candidates", action="store_true", help=f"install into {CANDIDATES.relative_to(REPOSITORY)}")
     parser.add_argument("--trained", action="store_true", help="install the runs in --runs instead of training")
+    parser.add_argument("--no-cards", action="store_true", help="install without computing the cards' reports")
     args = parser.parse_args()
     args.runs.mkdir(parents=True, exist_ok=True)
     names = args.only or list(DETECTORS)
@@ -157,7 +190,7 @@ def main() -> None:
         with ThreadPoolExecutor(args.parallel) as pool:
             for target in pool.map(lambda name: train(name, args.runs, threads, root, args.trained), names):
                 print(f"installed {target}")
-    for name in names:
+    for name in [] if args.no_cards else names:
         write_card(name, root)
     from kpbench.observations.weights import weights_sha256
 
