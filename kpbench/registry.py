@@ -78,6 +78,21 @@ WEIGHTS = (
             ("walker", "textured", "d381a9cbe19179bbf388d80c0bf75a1edf744787bafad77ead3b14650115846c"),
         )
     ),
+    *(
+        WeightsPin(
+            3,
+            domain,
+            "black",
+            sha256,
+            "retrained in two phases with a coverage prior (each true keypoint's nearest learned one "
+            "pulled within reach) and an on-body term (the robot's pixels on black): every true "
+            "keypoint within 5% of the width of a learned one, none off the body",
+        )
+        for domain, sha256 in (
+            ("cheetah", "d5b3ae66de095902ed129a57a705f9bd14ee48e89789e24d504db1da95c20bd8"),
+            ("walker", "dedec758820a7362ab301c24e6c1d214cbb7a510c9ac20546a33dbe2353f61eb"),
+        )
+    ),
 )
 
 
