@@ -16,7 +16,7 @@ ALL_IDS = kpbench.list_tasks()
 # One id per observation, both domains, every background, the cheaper domain where a frame is
 # rendered and detected: a whole episode on these proves each part once; the slow tier walks all 32.
 EPISODE_IDS = (
-    "cheetah-learned-kp-v2",
+    "cheetah-learned-kp-v3",
     "walker-pixels-default-v0",
     "walker-true-kp-textured-v0",
     "cheetah-joints-textured-heldout-v0",

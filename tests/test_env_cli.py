@@ -76,7 +76,7 @@ def test_render_policy_names_a_policy_of_another_robot_or_observation(tmp_path, 
     assert cli.main(["render", "walker-true-kp", "--policy", pixels, "--out", str(png)]) == 2
     assert "render walker-pixels-v0" in capsys.readouterr().err
     assert cli.main(["render", "walker-learned-kp", "--policy", "reference", "--steps", "3", "--out", str(png)]) == 0
-    assert "walker-learned-kp-v2, policy reference" in capsys.readouterr().out
+    assert "walker-learned-kp-v3, policy reference" in capsys.readouterr().out
     assert cv2.imread(str(png)).shape == (512, 512, 3)
 
 
@@ -116,7 +116,7 @@ def test_list_builds_no_env(monkeypatch, capsys):
 
     monkeypatch.setattr(kpbench.env.KeypointEnv, "__init__", refuse)
     assert cli.main(["list"]) == 0
-    assert "walker-learned-kp-v2" in capsys.readouterr().out
+    assert "walker-learned-kp-v3" in capsys.readouterr().out
 
 
 def test_bench_targets_prints_the_ratios_and_writes_json(tmp_path, capsys):

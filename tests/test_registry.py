@@ -98,6 +98,7 @@ def test_every_id_of_the_old_version_table_is_still_declared():
         for d in ("cheetah", "walker")
         for b in ("", "-textured", "-textured-heldout", "-default")
     }
+    old |= {"cheetah-learned-kp-v3", "walker-learned-kp-v3"}  # v3: black only (the coverage detectors)
     assert set(kpbench.list_tasks(all_versions=True)) == old
 
 
@@ -118,14 +119,20 @@ def test_an_empty_or_non_string_id_is_a_clear_error(bad):
         kpbench.make(bad)
 
 
-def test_learned_kp_tasks_are_at_v2_and_their_old_versions_stay():
+def test_learned_kp_tasks_are_at_v3_on_black_v2_elsewhere_and_their_old_versions_stay():
     newest = {t.rsplit("-v", 1)[0]: int(t.rsplit("-v", 1)[1]) for t in kpbench.list_tasks()}
     assert {t for t, v in newest.items() if v} == {t for t in newest if "-learned-kp" in t}
-    assert set(newest.values()) == {0, 2} and len(newest) == 32
-    for old_id in ("walker-learned-kp-v0", "walker-learned-kp-v1", "cheetah-learned-kp-textured-v0"):
+    assert {t for t, v in newest.items() if v == 3} == {"cheetah-learned-kp", "walker-learned-kp"}
+    assert set(newest.values()) == {0, 2, 3} and len(newest) == 32
+    for old_id, version in [
+        ("walker-learned-kp-v0", 3),
+        ("walker-learned-kp-v1", 3),
+        ("cheetah-learned-kp-v2", 3),
+        ("cheetah-learned-kp-textured-v0", 2),
+    ]:
         old = kpbench.spec(old_id)
         new = registry.newest(old)
-        assert new.version == 2 and old.weights_sha256 != new.weights_sha256
+        assert new.version == version and old.weights_sha256 != new.weights_sha256
         assert old.render == new.render and old.episode_steps == new.episode_steps
     with pytest.raises(UnknownTaskError):
         kpbench.spec("cheetah-learned-kp-v1")  # versions are per task: cheetah went from v0 to v2

@@ -453,7 +453,7 @@ def score(submissions: list[Submission], records: measurement.Records, reps: int
 
 
 def _track_order(track: Track) -> tuple:
-    return (track.family != "black", track.observation, track.family, track.budget)
+    return (track.superseded is not None, track.family != "black", track.observation, track.family, track.budget)
 
 
 def _improvement(

@@ -69,6 +69,16 @@ def _generalization(task_id: str, steps: int, runs: list[dict], seeds: list[dict
     return {twin.pop(): {"env_steps": steps, "trained_on": task_id, "seeds": held}}
 
 
+def _on_the_board(task: registry.TaskSpec) -> bool:
+    """Whether ``task`` is its task's newest version or the one just before it."""
+    versions = sorted(
+        other.version
+        for other in map(registry.spec, registry.list_tasks(all_versions=True))
+        if registry.newest(other).id == registry.newest(task).id
+    )
+    return task.version in versions[-2:]
+
+
 def submission(
     results: str | os.PathLike,
     out: str | os.PathLike,
@@ -78,8 +88,9 @@ def submission(
     """Writes the reference submission for ``budget`` env steps (default: each task's final
     budget, with policies) to ``out``, and records it in the reference listing ``references``
     (if given; ``board.references_path``); returns the submission. Policy paths are relative to
-    ``out``'s folder. Tasks at an older version than the newest are left out, as the
-    leaderboard would reject them."""
+    ``out``'s folder. Each task's newest version goes in, and the one it superseded, which the
+    board ranks in its own track so that the change a version made shows; older ones stay in
+    baselines/RESULTS.md only."""
     out = Path(out)
     if not Path(results).is_dir():
         raise MissingFileError(f"{results}: no such folder (expected result files, from kpbench baselines collect)")
@@ -91,9 +102,8 @@ def submission(
         runs[result["task"]["id"]].append({**result, "_path": path})
     entries = {}
     for task_id, task_runs in sorted(runs.items()):
-        task = registry.spec(task_id)
-        if task.version != registry.newest(task).version:
-            continue  # the leaderboard takes current versions only; the results stay for comparison
+        if not _on_the_board(registry.spec(task_id)):
+            continue
         final = min(r["env_steps"] for r in task_runs)
         if budget is not None and final <= budget:
             continue  # the default submission has it at its own budget

@@ -229,7 +229,18 @@ def plots(board: Board, folder: Path) -> dict[str, list[str]]:
     import matplotlib.pyplot as plt
 
     with plt.rc_context(PLOT_STYLE):
-        return {track.slug: _track_plots(plt, track, entries, folder) for track, entries in board.tracks.items()}
+        svgs = {track.slug: _track_plots(plt, track, entries, folder) for track, entries in board.tracks.items()}
+    _remove_stale(folder, {f"{slug}-{name}" for slug in svgs for name in ("intervals", "tasks")})
+    return svgs
+
+
+def _remove_stale(folder: Path, current: set[str]) -> None:
+    """Deletes the charts of tracks the board no longer has (a track renamed when its task version
+    was superseded, say), so that plots/ shows this board alone; other files are left alone."""
+    for path in folder.glob("*"):
+        chart = path.suffix in (".png", ".svg") and path.stem.endswith(("-intervals", "-tasks"))
+        if chart and path.stem not in current:
+            path.unlink()
 
 
 def _track_plots(plt, track: Track, entries: list[Entry], folder: Path) -> list[str]:

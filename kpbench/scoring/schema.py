@@ -81,19 +81,26 @@ TOP_LEVEL = {
 
 @dataclass(frozen=True)
 class Track:
+    """Where a result is ranked. ``superseded`` is the task's version when a newer one exists
+    (None: current): results on an older version keep their own track, beside the current one and
+    never mixed with it, as an old Gymnasium id keeps its meaning."""
+
     observation: str
     family: str
     budget: str
+    superseded: int | None = None
 
     @property
     def name(self) -> str:
-        """The track as people read it: observation · family · budget."""
-        return f"{self.observation} · {self.family} · {self.budget}"
+        """The track as people read it: observation · family · budget (· vN, superseded)."""
+        old = "" if self.superseded is None else f" · v{self.superseded}, superseded"
+        return f"{self.observation} · {self.family} · {self.budget}{old}"
 
     @property
     def slug(self) -> str:
-        """The track as a file name: observation-family-budget."""
-        return f"{self.observation}-{self.family}-{self.budget}"
+        """The track as a file name: observation-family-budget(-vN)."""
+        old = "" if self.superseded is None else f"-v{self.superseded}"
+        return f"{self.observation}-{self.family}-{self.budget}{old}"
 
 
 def budget_track(env_steps: int) -> str | None:
@@ -103,7 +110,8 @@ def budget_track(env_steps: int) -> str | None:
 
 def track_of(task: registry.TaskSpec, env_steps: int) -> Track:
     """The leaderboard track of a result on ``task`` trained for ``env_steps``."""
-    return Track(task.observation, FAMILIES[task.background], budget_track(env_steps) or "over budget")
+    superseded = None if task.version == registry.newest(task).version else task.version
+    return Track(task.observation, FAMILIES[task.background], budget_track(env_steps) or "over budget", superseded)
 
 
 def built_in_problem(task: registry.TaskSpec) -> str | None:
@@ -279,8 +287,6 @@ def _validate_result(task_id: str, result: Any, problem) -> str | None:
     if task is not None:
         if f"-v{task.version}" not in task_id:
             problem("task", f"give the versioned id, {task.id}")
-        elif task.version != registry.newest(task).version:
-            problem("task", f"version {task.version} is not current; re-run on {registry.newest(task).id}")
         if message := built_in_problem(task):
             problem("task", message)
     canonical = None if task is None else task.id

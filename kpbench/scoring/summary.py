@@ -1,7 +1,8 @@
 """The README's results table, made from the leaderboard's measurements so that it cannot drift.
 
 The README shows one table: the reference PPO at 1M env steps on the black background, one row a
-robot, one column an observation, each cell the mean ± std over training seeds of kpbench's own
+robot, one column an observation (learned-kp once per detector version: v2's results stay beside
+v3's), each cell the mean ± std over training seeds of kpbench's own
 measurement of each seed's policy (``measurement``: 30 to 100 episodes on fresh seeds). A test
 (``tests/scoring/test_summary.py``) checks that the README holds exactly the table this module
 prints from the committed board; after ``kpbench score --measure``, paste the output of
@@ -21,13 +22,19 @@ from kpbench.scoring import board, measurement
 
 LEADERBOARD = Path("leaderboard")  # of a clone, run from its root, as ``kpbench score`` reads it
 ROBOTS = ("cheetah", "walker")
-COLUMNS = {"joints": "joints", "true-kp": "true-kp", "learned-kp": "learned-kp (v2 detectors)"}
+# column: the task's name after the robot (a version pins one) -> its heading
+COLUMNS = {
+    "joints": "joints",
+    "true-kp": "true-kp",
+    "learned-kp-v2": "learned-kp (v2 detectors)",
+    "learned-kp-v3": "learned-kp (v3 detectors)",
+}
 ENV_STEPS = 1_000_000
 
 
 def reference_means(folder: str | os.PathLike = LEADERBOARD) -> dict[tuple[str, str], np.ndarray]:
-    """(robot, observation) -> the measured mean return of each seed of the reference PPO's
-    1M-step result on the current black task of that observation (only results measured whole)."""
+    """(robot, column) -> the measured mean return of each seed of the reference PPO's 1M-step
+    result on the black task of that column (``COLUMNS``; only results measured whole)."""
     folder = Path(folder)
     submissions = folder / "submissions"
     paths = sorted(submissions.glob("*.json"))
@@ -40,14 +47,14 @@ def reference_means(folder: str | os.PathLike = LEADERBOARD) -> dict[tuple[str, 
         if not submission.is_reference:
             continue
         for robot in ROBOTS:
-            for observation in COLUMNS:
-                task_id = registry.spec(f"{robot}-{observation}").id
+            for column in COLUMNS:
+                task_id = registry.spec(f"{robot}-{column}").id
                 result = submission.results.get(task_id)
                 if result is None or result["env_steps"] != ENV_STEPS:
                     continue
                 means = board.measured(submission, task_id, records)
                 if not isinstance(means, str):
-                    found[(robot, observation)] = means
+                    found[(robot, column)] = means
     return found
 
 
@@ -57,8 +64,8 @@ def table(folder: str | os.PathLike = LEADERBOARD) -> str:
     lines = ["| robot | " + " | ".join(COLUMNS.values()) + " |", "|---" * (len(COLUMNS) + 1) + "|"]
     for robot in ROBOTS:
         cells = []
-        for observation in COLUMNS:
-            values = means.get((robot, observation))
+        for column in COLUMNS:
+            values = means.get((robot, column))
             cells.append("-" if values is None else f"{values.mean():.1f} ± {values.std():.1f} ({len(values)})")
         lines.append(f"| {robot} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"

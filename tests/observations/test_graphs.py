@@ -14,7 +14,7 @@ import kpbench
 from kpbench.observations import graphs, weights
 from kpbench.observations.onnx_detector import OnnxDetector, export_graph
 
-CURRENT = ["cheetah-black-v2", "cheetah-textured-v2", "walker-black-v2", "walker-textured-v2"]
+CURRENT = ["cheetah-black-v3", "cheetah-textured-v2", "walker-black-v3", "walker-textured-v2"]
 
 
 def test_every_shipped_weights_file_has_a_graph_with_its_recorded_sha256():
@@ -56,7 +56,7 @@ def test_shipped_learned_kp_envs_build_without_torch():
     assert run.returncode == 0 and run.stdout.strip() == "ok", run.stderr[-2000:]
 
 
-def _shipped_copy(tmp_path, monkeypatch, name="walker-black-v2"):
+def _shipped_copy(tmp_path, monkeypatch, name="walker-black-v3"):  # walker-learned-kp pins it
     shutil.copytree(weights.SHIPPED / name, tmp_path / name)
     shutil.copy(weights.MANIFEST, tmp_path / weights.MANIFEST.name)
     monkeypatch.setattr(weights, "SHIPPED", tmp_path)
@@ -80,7 +80,7 @@ def test_a_shipped_graph_that_is_not_the_recorded_one_is_refused(tmp_path, monke
 def own_weights(tmp_path):
     """The shipped walker weights as a user's own folder (not the shipped one): cached, not shipped."""
     folder = tmp_path / "mine"
-    shutil.copytree(weights.SHIPPED / "walker-black-v2", folder)
+    shutil.copytree(weights.SHIPPED / "walker-black-v3", folder)
     (folder / graphs.GRAPH).unlink()
     return folder
 

@@ -14,7 +14,7 @@ from kpbench.observations.network import DetectorConfig, KeypointDetector
 
 from conftest import random_actions
 
-CURRENT = ["cheetah-black-v2", "cheetah-textured-v2", "walker-black-v2", "walker-textured-v2"]
+CURRENT = ["cheetah-black-v3", "cheetah-textured-v2", "walker-black-v3", "walker-textured-v2"]
 
 
 def _shipped(task_id: str):
@@ -32,8 +32,8 @@ def own_detector(tmp_path_factory):
 @pytest.mark.parametrize("name", CURRENT)
 def test_shipped_weights_are_the_ones_the_current_version_pins(name):
     folder = weights.SHIPPED / name
-    domain, family = name.split("-")[:2]
-    (pin,) = [p for p in registry.WEIGHTS if (p.domain, p.family, p.version) == (domain, family, 2)]
+    domain, family, version = name.split("-")
+    (pin,) = [p for p in registry.WEIGHTS if (p.domain, p.family, f"v{p.version}") == (domain, family, version)]
     assert weights.weights_sha256(folder) == pin.sha256 and weights.shipped(pin.sha256) == folder
     assert (folder / weights.WEIGHTS).stat().st_size <= 2_000_000
     _, card = weights.load(folder)
@@ -58,7 +58,7 @@ def test_every_learned_kp_spec_pins_the_weights_of_its_background_s_family():
         task = kpbench.spec(task_id)
         if task.observation == "learned-kp":
             family = BACKGROUNDS[task.background].detector_family
-            assert _shipped(task_id).name == f"{task.domain}-{family}-v2", task_id
+            assert _shipped(task_id).name == f"{task.domain}-{family}-v{task.version}", task_id
         else:
             assert task.weights_sha256 is None
 
@@ -102,7 +102,7 @@ def test_own_weights_change_the_spec_and_the_observation(make_env, own_detector)
     env = make_env("cheetah-learned-kp", weights=str(own_detector))
     shipped_sha = kpbench.spec("cheetah-learned-kp").weights_sha256
     assert env.task_spec.weights_sha256 == weights.weights_sha256(own_detector) != shipped_sha
-    assert env.task_spec.id == "cheetah-learned-kp-v2"
+    assert env.task_spec.id == "cheetah-learned-kp-v3"
     shipped = make_env("cheetah-learned-kp")
     a, _ = env.reset(seed=0)
     b, _ = shipped.reset(seed=0)
@@ -122,20 +122,20 @@ def test_weights_for_a_task_without_a_detector_are_refused(own_detector):
 
 def test_weights_for_other_frames_are_refused(tmp_path):
     weights.save(KeypointDetector(DetectorConfig(keypoints=10, frame_size=64)), tmp_path)
-    with pytest.raises(weights.WeightsError, match=r"reads \(64, 64, 3\) frames, cheetah-learned-kp-v2 renders"):
+    with pytest.raises(weights.WeightsError, match=r"reads \(64, 64, 3\) frames, cheetah-learned-kp-v3 renders"):
         kpbench.make("cheetah-learned-kp", weights=str(tmp_path))
 
 
 def test_weights_that_differ_from_the_pin_are_refused(monkeypatch, tmp_path):
-    shutil.copytree(_shipped("walker-learned-kp"), tmp_path / "walker-black-v2")
+    shutil.copytree(_shipped("walker-learned-kp"), tmp_path / "walker-black-v3")
     shutil.copy(weights.MANIFEST, tmp_path / weights.MANIFEST.name)
-    path = tmp_path / "walker-black-v2" / weights.WEIGHTS
+    path = tmp_path / "walker-black-v3" / weights.WEIGHTS
     data = bytearray(path.read_bytes())
     data[-1] ^= 1  # one flipped bit in the last weight
     path.write_bytes(bytes(data))
     monkeypatch.setattr(weights, "SHIPPED", tmp_path)
     monkeypatch.setattr(weights, "MANIFEST", tmp_path / weights.MANIFEST.name)
-    with pytest.raises(weights.WeightsError, match=r"are not the .* that walker-learned-kp-v2 pins"):
+    with pytest.raises(weights.WeightsError, match=r"are not the .* that walker-learned-kp-v3 pins"):
         kpbench.make("walker-learned-kp")
     with pytest.raises(kpbench.errors.KpbenchError, match="no detector weights"):
         kpbench.make("walker-learned-kp", weights=str(tmp_path / "nowhere"))

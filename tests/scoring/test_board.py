@@ -29,7 +29,7 @@ def test_scores_tracks_sorted_by_iqm_with_the_probability_of_improvement(measure
         "better.json",
         submission("Better", {"cheetah-joints-v0": [800.0, 850, 900], "walker-joints-v0": [900.0, 950, 920]}),
     )
-    learned = measured("kp.json", submission("KP", {"cheetah-learned-kp-v2": [300.0, 400, 500]}))
+    learned = measured("kp.json", submission("KP", {"cheetah-learned-kp-v3": [300.0, 400, 500]}))
     accepted, rejected = load(ppo, better, learned)
     assert not rejected
     scored = board.score(accepted, measurement.load(tmp_path), reps=200)
@@ -42,7 +42,7 @@ def test_scores_tracks_sorted_by_iqm_with_the_probability_of_improvement(measure
     assert joints[0].improvement[0] == 1.0 and joints[1].improvement[0] == 0.5  # vs itself: a coin flip
     kp = tracks["learned-kp · black · 1M"][0]
     # against the reference's cheetah-joints runs (50, 52, 48): of 9 pairs, 50 > 48 wins, 50 = 50 ties
-    assert kp.improvement[0] == pytest.approx(1.5 / 9) and np.allclose(kp.scores["cheetah-learned-kp-v2"], [30, 40, 50])
+    assert kp.improvement[0] == pytest.approx(1.5 / 9) and np.allclose(kp.scores["cheetah-learned-kp-v3"], [30, 40, 50])
 
 
 def test_a_broken_submission_is_listed_and_never_stops_the_others(write, measured, tmp_path, capsys):
@@ -75,11 +75,23 @@ def test_the_same_submissions_give_byte_identical_outputs(measured, tmp_path):
     assert "plots/true-kp-black-1M-tasks.svg" in names
 
 
+def test_charts_of_a_track_the_board_no_longer_has_are_removed_and_nothing_else(measured, tmp_path):
+    measured("a.json", submission("A"), is_reference=True)
+    plots = tmp_path / "plots"
+    plots.mkdir()
+    for name in ("learned-kp-black-1M-intervals.png", "learned-kp-black-1M-tasks.svg", "mine.png", "notes.svg"):
+        (plots / name).write_text("old")
+    assert main(["score", "--reps", "50", "--submissions", str(tmp_path / "submissions"), "--out", str(tmp_path)]) == 0
+    left = {p.name for p in plots.iterdir()}
+    assert "learned-kp-black-1M-intervals.png" not in left and "learned-kp-black-1M-tasks.svg" not in left
+    assert {"mine.png", "notes.svg", "joints-black-1M-intervals.png"} <= left
+
+
 def test_the_joints_twin_is_the_current_joints_task_whatever_the_version(measured, tmp_path):
     assert board._joints_twin("walker-learned-kp-v2") == "walker-joints-v0"
     assert board._joints_twin("cheetah-true-kp-textured-v0") == "cheetah-joints-textured-v0"
     ppo = measured("ppo.json", submission("PPO"), is_reference=True)
-    walker = measured("kpw.json", submission("KPW", {"walker-learned-kp-v2": [700.0, 800, 900]}))
+    walker = measured("kpw.json", submission("KPW", {"walker-learned-kp-v3": [700.0, 800, 900]}))
     accepted, _ = load(ppo, walker)
     scored = board.score(accepted, measurement.load(tmp_path), reps=50)
     (kp,) = {t.name: e for t, e in scored.tracks.items()}["learned-kp · black · 1M"]
@@ -141,7 +153,7 @@ def test_score_uses_rliable_s_replicates_unless_told_and_refuses_a_non_positive_
 
 def test_a_file_claiming_to_be_a_reference_is_rejected_and_changes_no_one_s_comparison(measured, tmp_path):
     ppo = measured("ppo.json", submission("PPO"), is_reference=True)
-    kp = measured("kp.json", submission("KP", {"cheetah-learned-kp-v2": [300.0, 500, 510]}))
+    kp = measured("kp.json", submission("KP", {"cheetah-learned-kp-v3": [300.0, 500, 510]}))
     weak = {"cheetah-joints-v0": [1.0, 2, 3], "walker-joints-v0": [1.0, 2, 3]}
     claim = measured("claim.json", submission("Weak PPO", weak, reference=True))
     accepted, rejected = load(ppo, kp, claim)
@@ -219,7 +231,7 @@ def test_a_result_without_policies_is_listed_as_claimed_and_compared_with_nothin
 
 def test_a_reference_without_measurements_gives_no_one_a_probability_of_improvement(measured, reference, tmp_path):
     ppo = reference("ppo.json", submission("PPO"))  # claims only: its claims never stand in for a measurement
-    kp = measured("kp.json", submission("KP", {"walker-learned-kp-v2": [700.0, 800, 900]}))
+    kp = measured("kp.json", submission("KP", {"walker-learned-kp-v3": [700.0, 800, 900]}))
     accepted, _ = load(ppo, kp)
     scored = board.score(accepted, measurement.load(tmp_path), reps=50)
     ((entry,),) = scored.tracks.values()

@@ -36,7 +36,7 @@ def _results(folder, task, steps, means, software=None, kept=()):
 def test_the_reference_submission_at_final_and_at_a_shorter_budget(tmp_path):
     results = tmp_path / "baselines" / "results"
     _results(results, "cheetah-joints-v0", 1_000_000, [(100, 500), (120, 520), (90, 480)], kept=(1,))
-    _results(results, "cheetah-learned-kp-v2", 300_000, [(200, 200), (210, 210), (190, 190)], {"rsl-rl-lib": "5.5.1"})
+    _results(results, "cheetah-learned-kp-v3", 300_000, [(200, 200), (210, 210), (190, 190)], {"rsl-rl-lib": "5.5.1"})
     # an older task version: its results stay, but the leaderboard takes current versions only
     _results(results, "walker-learned-kp-v1", 300_000, [(1, 1)] * 3, {"rsl-rl-lib": "5.0.1"})
     _results(results, "walker-joints-v0", 1_000_000, [(100, 700), (100, 800)])  # 2 seeds: not yet
@@ -44,7 +44,7 @@ def test_the_reference_submission_at_final_and_at_a_shorter_budget(tmp_path):
     final = submission(results, out)
     assert validate(final, "ppo.json") == [] and final["reference"]
     assert final["software"] == {**SOFTWARE, "rsl-rl-lib": "5.5.1 / 6.1.0", "onnxruntime": "1.32.0"}  # not 5.0.1
-    assert sorted(final["results"]) == ["cheetah-joints-v0", "cheetah-learned-kp-v2"]
+    assert sorted(final["results"]) == ["cheetah-joints-v0", "cheetah-learned-kp-v3"]
     joints = final["results"]["cheetah-joints-v0"]
     assert joints["env_steps"] == 1_000_000 and [s["return"] for s in joints["seeds"]] == [500, 520, 480]
     assert joints["seeds"][0]["policy"] == "../../baselines/policies/cheetah-joints-v0-0.onnx"

@@ -124,15 +124,16 @@ def test_all_problems_are_reported_at_once():
     assert len(problems) == 3, problems
 
 
-def test_a_task_version_that_is_not_current_is_rejected(monkeypatch):
-    new = 5
-    bumped = dataclasses.replace(registry.spec("cheetah-joints"), version=new)
+def test_a_task_version_that_is_not_current_is_valid_and_ranks_in_its_own_track(monkeypatch):
+    from kpbench.scoring.schema import track_of
+
+    bumped = dataclasses.replace(registry.spec("cheetah-joints"), version=5)
     monkeypatch.setattr(registry, "REGISTRY", registry.Registry((*registry.declarations(), bumped)))
-    problems = validate(submission(), "old.json")
-    assert (
-        f"old.json: results.cheetah-joints-v0.task: version 0 is not current; re-run on cheetah-joints-v{new}"
-        in problems
-    )
+    assert validate(submission(), "old.json") == []
+    old, new = track_of(registry.spec("cheetah-joints-v0"), 1_000_000), track_of(bumped, 1_000_000)
+    assert old != new and (old.superseded, new.superseded) == (0, None)
+    assert old.name == "joints · black · 1M · v0, superseded" and new.name == "joints · black · 1M"
+    assert old.slug == "joints-black-1M-v0" != new.slug
 
 
 def test_not_an_object():
