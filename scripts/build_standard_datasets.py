@@ -102,6 +102,18 @@ for _domain in ("cheetah", "walker"):
                 _held_actions(_domain),
                 "the held-actions split (falls and unusual poses)",
             ),
+            **{
+                f"{_domain}-{background}-held-4k-v1": (
+                    f"{_domain}-joints-{background}",
+                    _held_actions(_domain),
+                    f"the held-actions split on {where}",
+                )
+                for background, where in (
+                    ("textured", "the training textures"),
+                    ("textured-heldout", "the 20 held-out textures"),
+                    ("default", "dm_control's default background"),
+                )
+            },
             f"{_domain}-default-4k-v1": (
                 f"{_domain}-joints-default",
                 _v1_frames(_domain),

@@ -67,9 +67,9 @@ DETECTORS = {
     "walker-textured": ("walker-textured-30k-v1", _distilled("walker-black", 2500)),
 }
 # The frames each detector is scored on beside its dataset's test split (kpbench detector eval
-# --split): its background's policy split, for the black ones frames of held random actions, and
-# for the textured ones the held-out textures and dm_control's default background, each as
-# random/pose frames and as a policy split.
+# --split): its background's policy split and frames of held random actions, and for the textured
+# ones the held-out textures and dm_control's default background, each as random/pose frames, as
+# a policy split and as held actions.
 SPLITS = {
     "black": {"policy": "{d}-black-policy-8k-v1", "held actions": "{d}-black-held-4k-v1"},
     "textured": {
@@ -78,6 +78,9 @@ SPLITS = {
         "held-out textures, policy": "{d}-textured-heldout-policy-8k-v1",
         "default": "{d}-default-4k-v1",
         "default, policy": "{d}-default-policy-8k-v1",
+        "held actions": "{d}-textured-held-4k-v1",
+        "held-out textures, held actions": "{d}-textured-heldout-held-4k-v1",
+        "default, held actions": "{d}-default-held-4k-v1",
     },
 }
 COMMON = ["--lr-schedule", "cosine", "--seed", "0", "--eval-every", "1000"]
