@@ -68,7 +68,8 @@ MEASURED = (
     f"{DEFAULT_PLAN.first} to {DEFAULT_PLAN.most} episodes (more while the standard error of the mean is above "
     f"{DEFAULT_PLAN.target_se:g} return points) on evaluation seeds drawn from the OS's entropy when it was made "
     "and recorded with every return in measurements.json (`kpbench score --audit` repeats them). "
-    "Claims (claimed mean) are shown, never ranked."
+    'Claims (claimed mean) are shown, never ranked. A track named "vN, superseded" ranks results on an '
+    "older version of its tasks, never beside the current version's."
 )
 
 
