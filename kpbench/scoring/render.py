@@ -23,7 +23,7 @@ from kpbench.fileio import atomic_path
 from kpbench.scoring.board import Board, Entry, Rejected, Unmeasured
 from kpbench.scoring.measurement import DEFAULT_PLAN
 from kpbench.scoring.metrics import METRICS
-from kpbench.scoring.schema import Track
+from kpbench.scoring.schema import Track, is_track_slug
 
 # Characters that would start Markdown markup (links, emphasis, code, HTML, math, table cells),
 # and the ones that would end the line: Markdown's blocks are lines.
@@ -237,10 +237,12 @@ def plots(board: Board, folder: Path) -> dict[str, list[str]]:
 
 def _remove_stale(folder: Path, current: set[str]) -> None:
     """Deletes the charts of tracks the board no longer has (a track renamed when its task version
-    was superseded, say), so that plots/ shows this board alone; other files are left alone."""
+    was superseded, say), so that plots/ shows this board alone: only files named as a track's
+    chart (``is_track_slug``), every other file is left alone."""
     for path in folder.glob("*"):
-        chart = path.suffix in (".png", ".svg") and path.stem.endswith(("-intervals", "-tasks"))
-        if chart and path.stem not in current:
+        slug, _, kind = path.stem.rpartition("-")
+        chart = path.suffix in (".png", ".svg") and kind in ("intervals", "tasks") and is_track_slug(slug)
+        if chart and path.is_file() and not path.is_symlink() and path.stem not in current:
             path.unlink()
 
 

@@ -103,6 +103,19 @@ class Track:
         return f"{self.observation}-{self.family}-{self.budget}{old}"
 
 
+_SLUG = re.compile(
+    "({})-({})-({})(-v[0-9]+)?".format(
+        *("|".join(map(re.escape, names)) for names in ([p.name for p in BUILT_IN], set(FAMILIES.values()), BUDGETS))
+    )
+)
+
+
+def is_track_slug(text: str) -> bool:
+    """Whether ``text`` is a ``Track.slug`` that some board could have (built-in observation,
+    family, budget, perhaps a superseded version): what ``kpbench score`` may treat as its own."""
+    return _SLUG.fullmatch(text) is not None
+
+
 def budget_track(env_steps: int) -> str | None:
     """The smallest budget track that ``env_steps`` fits in, or None if over every budget."""
     return next((name for name, limit in BUDGETS.items() if env_steps <= limit), None)

@@ -79,12 +79,12 @@ def test_charts_of_a_track_the_board_no_longer_has_are_removed_and_nothing_else(
     measured("a.json", submission("A"), is_reference=True)
     plots = tmp_path / "plots"
     plots.mkdir()
-    for name in ("learned-kp-black-1M-intervals.png", "learned-kp-black-1M-tasks.svg", "mine.png", "notes.svg"):
+    for name in ("learned-kp-black-1M-intervals.png", "learned-kp-black-1M-tasks.svg", "mine.png", "my-tasks.svg"):
         (plots / name).write_text("old")
     assert main(["score", "--reps", "50", "--submissions", str(tmp_path / "submissions"), "--out", str(tmp_path)]) == 0
     left = {p.name for p in plots.iterdir()}
     assert "learned-kp-black-1M-intervals.png" not in left and "learned-kp-black-1M-tasks.svg" not in left
-    assert {"mine.png", "notes.svg", "joints-black-1M-intervals.png"} <= left
+    assert {"mine.png", "my-tasks.svg", "joints-black-1M-intervals.png"} <= left
 
 
 def test_the_joints_twin_is_the_current_joints_task_whatever_the_version(measured, tmp_path):
