@@ -350,6 +350,10 @@ def _validate_result(task_id: str, result: Any, problem) -> str | None:
 
 
 def _canonical(task_id: str) -> str | None:
+    """The canonical id of ``task_id``, None if unknown or longer than any kpbench id (a version
+    of thousands of digits is not a number Python reads)."""
+    if len(task_id) > MAX_ID_LENGTH:
+        return None
     try:
         return registry.spec(task_id).id
     except UnknownTaskError:

@@ -210,3 +210,17 @@ def test_invisible_or_direction_changing_characters_are_refused(field, text):
     """U+202E showed a method name reversed on the board; a zero-width space hid inside a name."""
     problems = validate(_with(lambda d: d.update({field: text})), "s.json")
     assert any(f"{field}: holds U+" in p and "invisible or direction-changing" in p for p in problems), problems
+
+
+def test_a_trained_on_longer_than_any_id_is_a_plain_problem():
+    def long_trained_on(d):
+        d["results"]["walker-learned-kp-textured-heldout-v2"] = dict(d["results"]["walker-joints-v0"])
+        d["results"]["walker-learned-kp-textured-heldout-v2"]["trained_on"] = (
+            "walker-learned-kp-textured-v" + "9" * 5000
+        )
+
+    problems = validate(_with(long_trained_on), "long.json")
+    assert any(
+        "trained_on: generalization results must be trained on walker-learned-kp-textured-v2" in p for p in problems
+    )
+    assert not any("could not check" in p for p in problems), problems
